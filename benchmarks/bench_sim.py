@@ -1,0 +1,119 @@
+"""Physics throughput of the humanoid worlds, against plain MuJoCo Warp on the same MJCF.
+
+    python benchmarks/bench_sim.py                 # CPU: N = 1, 16, 64; GPU: N = 1024, 4096, 16384
+    python benchmarks/bench_sim.py --worlds 256 --steps 50
+
+One JSON line per case. ``impl``: ``farm_warp`` (HumanoidWorlds: PD kernels + Newton +
+SolverMuJoCo, graph-captured), ``mujoco_warp`` (put_model/put_data of the same MJCF, same
+solver options and contact gap, ``mjw.step`` x substeps in one graph). ``overhead`` =
+raw / ours - 1: the cost of our wrapper. A ``pd_variant`` line per PD mode records
+stability (2 s at rest with the paper's gains) for the README's PD section.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+import warp as wp
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import default_device, device_name, emit, timed  # noqa: E402
+
+from farm_warp.articulation import HumanoidWorlds, SimConfig, standing_height  # noqa: E402
+from farm_warp.articulation.humanoid import ASSET  # noqa: E402
+
+
+def bench_ours(n: int, device: str, steps: int, cfg: SimConfig) -> float:
+    worlds = HumanoidWorlds(n, device, cfg)
+    worlds.actions.uniform_(-0.05, 0.05)
+    sec = timed(worlds.step, steps, device, warmup=3)
+    return n / sec
+
+
+def bench_raw(n: int, device: str, steps: int, cfg: SimConfig, reference: HumanoidWorlds | None) -> float:
+    import mujoco
+    import mujoco_warp as mjw
+
+    mjm = mujoco.MjModel.from_xml_path(str(ASSET))
+    mjm.opt.timestep = cfg.physics_dt
+    mjm.opt.iterations = cfg.iterations
+    mjm.opt.ls_iterations = cfg.ls_iterations
+    mjm.opt.impratio = cfg.impratio
+    mjm.geom_gap[:] = cfg.contact_gap
+    if reference is not None:  # the same flags Newton compiled (e.g. its collision settings)
+        mjm.opt.disableflags = reference.solver.mj_model.opt.disableflags
+    mjd = mujoco.MjData(mjm)
+    mjd.qpos[2] = standing_height()
+    mujoco.mj_forward(mjm, mjd)
+    with wp.ScopedDevice(device):
+        m = mjw.put_model(mjm)
+        m.opt.warn_overflow = int(m.opt.warn_overflow) & ~int(mjw.OverflowType.ITERATIONS | mjw.OverflowType.LS_ITERATIONS)
+        d = mjw.put_data(mjm, mjd, nworld=n, nconmax=cfg.nconmax, njmax=cfg.njmax)
+        ctrl = wp.to_torch(d.ctrl)
+        ctrl.uniform_(-0.05 * math.pi, 0.05 * math.pi)
+
+        def control_step():
+            for _ in range(cfg.substeps):
+                mjw.step(m, d)
+
+        control_step()
+        with wp.ScopedCapture(device=device) as capture:
+            control_step()
+        graph = capture.graph
+        sec = timed(lambda: wp.capture_launch(graph), steps, device, warmup=3)
+    return n / sec
+
+
+def pd_variant(mode: str, device: str) -> dict:
+    worlds = HumanoidWorlds(1, device, SimConfig(pd_mode=mode))
+    z0 = float(worlds.root_pos[0, 2])
+    heights = []
+    for _ in range(60):  # 2 s
+        worlds.step()
+        heights.append(float(worlds.root_pos[0, 2]))
+    finite = bool(np.isfinite(heights).all() and torch.isfinite(worlds.joint_qd).all())
+    return {
+        "bench": "sim", "case": "pd_variant", "pd_mode": mode, "device": device,
+        "stable": finite and abs(heights[-1] - z0) < 0.05,
+        "pelvis_start_m": round(z0, 4), "pelvis_end_m": round(heights[-1], 4) if finite else None,
+        "max_abs_qd": round(float(worlds.joint_qd.abs().max()), 4) if finite else None,
+    }  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--device", default=default_device())
+    parser.add_argument("--worlds", type=int, nargs="*", help="world counts (default depends on the device)")
+    parser.add_argument("--steps", type=int, default=None, help="timed control steps per case")
+    parser.add_argument("--no-raw", action="store_true", help="skip the plain MuJoCo Warp comparison")
+    args = parser.parse_args(argv)
+    gpu = args.device.startswith("cuda")
+    worlds = args.worlds or ([1024, 4096, 16384] if gpu else [1, 16, 64])
+    steps = args.steps or (200 if gpu else 30)
+    cfg = SimConfig()
+    wp.config.quiet = True
+    for mode in ("implicit", "explicit"):
+        emit(pd_variant(mode, args.device))
+    for n in worlds:
+        ours = bench_ours(n, args.device, steps, cfg)
+        record = {
+            "bench": "sim", "impl": "farm_warp", "device": args.device, "device_name": device_name(args.device),
+            "worlds": n, "env_steps_per_s": round(ours, 1), "physics_steps_per_s": round(ours * cfg.substeps, 1),
+        }  # fmt: skip
+        if not args.no_raw:
+            ref = HumanoidWorlds(1, args.device, SimConfig(use_graph=False))
+            raw = bench_raw(n, args.device, steps, cfg, ref)
+            emit({**record, "impl": "mujoco_warp", "env_steps_per_s": round(raw, 1),
+                  "physics_steps_per_s": round(raw * cfg.substeps, 1)})
+            record["ratio_ours_over_raw"] = round(ours / raw, 3)
+            record["overhead"] = round(raw / ours - 1.0, 3)
+        emit(record)
+
+
+if __name__ == "__main__":
+    main()

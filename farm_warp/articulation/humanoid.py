@@ -1,0 +1,350 @@
+"""N SMPL humanoid worlds in Newton, stepped by MuJoCo Warp, exposed as torch views.
+
+    worlds = HumanoidWorlds(num_worlds=16, device="cpu")
+    worlds.actions.uniform_(-0.1, 0.1)   # (N, 69) in [-1, 1]
+    worlds.step()                         # one 30 Hz control step = 4 physics substeps
+    worlds.body_pos                       # (N, 24, 3) torch view of Newton's state
+
+All state tensors share memory with the Warp arrays that the solver writes: nothing
+is copied, and writing into them writes the simulation state (call
+:meth:`refresh_kinematics` afterwards for the change to reach the body poses).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+import warp as wp
+
+from farm_warp import skeleton as sk
+from farm_warp.articulation.config import SimConfig
+from farm_warp.kernels import pd as pd_kernels
+from farm_warp.kernels import state as state_kernels
+
+ASSET = Path(__file__).resolve().parents[1] / "assets" / "smpl_humanoid.xml"
+COORDS_PER_WORLD = 7 + sk.NUM_DOFS  # free joint (px py pz qx qy qz qw) + hinges
+DOFS_PER_WORLD = 6 + sk.NUM_DOFS
+
+
+def resolve_device(device: str | None) -> wp.Device:
+    """'cpu', 'cuda' or 'cuda:N' (None: cuda if present, else cpu); a clear error otherwise."""
+    import newton  # noqa: F401  (initialises Warp with Newton's settings)
+
+    if device is None:
+        device = "cuda" if wp.is_cuda_available() else "cpu"
+    if not isinstance(device, str) or not (device == "cpu" or device == "cuda" or device.startswith("cuda:")):
+        raise ValueError(f"unknown device {device!r}: use 'cpu', 'cuda' or 'cuda:N'")
+    if device.startswith("cuda") and not wp.is_cuda_available():
+        raise ValueError(f"device {device!r} requested but Warp sees no CUDA device on this machine; use 'cpu'")
+    try:
+        return wp.get_device(device)
+    except (RuntimeError, ValueError) as e:
+        raise ValueError(f"unknown device {device!r}: {e}") from None
+
+
+def torch_device(device: wp.Device) -> torch.device:
+    return torch.device(wp.device_to_torch(device))
+
+
+def build_humanoid_builder(config: SimConfig):
+    """A Newton ModelBuilder holding one humanoid, with PD drives set from the asset's gains."""
+    import newton
+    from newton import JointTargetMode
+    from newton.solvers import SolverMuJoCo
+
+    builder = newton.ModelBuilder()
+    SolverMuJoCo.register_custom_attributes(builder)
+    builder.rigid_gap = config.contact_gap
+    builder.default_shape_cfg.mu = config.friction
+    builder.add_mjcf(
+        str(ASSET),
+        enable_self_collisions=config.self_collisions,
+        parse_sites=False,
+        ignore_names=["floor"],  # the scene adds its own ground
+    )
+    if builder.body_count != sk.NUM_BODIES or builder.joint_dof_count != DOFS_PER_WORLD:
+        raise RuntimeError(f"{ASSET}: expected {sk.NUM_BODIES} bodies and {DOFS_PER_WORLD} DoFs, "
+                           f"got {builder.body_count} and {builder.joint_dof_count}")
+    for dof in range(6, DOFS_PER_WORLD):
+        if config.pd_mode == "explicit":
+            # No MuJoCo actuators: the PD kernel writes joint_f.
+            builder.joint_target_mode[dof] = int(JointTargetMode.NONE)
+            builder.joint_target_ke[dof] = 0.0
+            builder.joint_target_kd[dof] = 0.0
+        else:
+            builder.joint_target_ke[dof] *= config.gain_scale
+            builder.joint_target_kd[dof] *= config.gain_scale
+    return builder
+
+
+class HumanoidWorlds:
+    """N independent humanoid worlds on shared ground, PD-controlled at ``config.control_hz``."""
+
+    def __init__(
+        self,
+        num_worlds: int,
+        device: str | None = "cpu",
+        config: SimConfig | None = None,
+        add_ground: Callable | None = None,
+    ):
+        """``add_ground(builder)`` adds the terrain; default: a flat ground plane at z = 0."""
+        import newton
+        from newton.solvers import SolverMuJoCo
+
+        if not isinstance(num_worlds, (int, np.integer)) or isinstance(num_worlds, bool) or num_worlds < 1:
+            raise ValueError(f"num_worlds must be an integer >= 1, got {num_worlds!r}")
+        self.config = config = config or SimConfig()
+        config.validate()
+        self.device = resolve_device(device)
+        self.torch_device = torch_device(self.device)
+        self.num_worlds = n = int(num_worlds)
+
+        humanoid = build_humanoid_builder(config)
+        scene = newton.ModelBuilder()
+        SolverMuJoCo.register_custom_attributes(scene)
+        scene.rigid_gap = config.contact_gap
+        scene.default_shape_cfg.mu = config.friction
+        if add_ground is None:
+            scene.add_ground_plane()
+        else:
+            add_ground(scene)
+        scene.replicate(humanoid, n)
+        self.model = model = scene.finalize(device=self.device)
+        if model.joint_coord_count != n * COORDS_PER_WORLD or model.body_count != n * sk.NUM_BODIES:
+            raise RuntimeError("unexpected Newton model layout: worlds are not contiguous")
+
+        self.solver = SolverMuJoCo(
+            model,
+            solver=config.solver,
+            integrator=config.integrator,
+            cone=config.cone,
+            iterations=config.iterations,
+            ls_iterations=config.ls_iterations,
+            impratio=config.impratio,
+            njmax=config.njmax,
+            nconmax=config.nconmax,
+        )
+        # Hitting the iteration cap is routine with 10 iterations (mjlab's setting); capacity
+        # overflows (contacts, constraint rows) still print.
+        import mujoco_warp as mjw
+
+        opt = self.solver.mjw_model.opt
+        opt.warn_overflow = int(opt.warn_overflow) & ~int(mjw.OverflowType.ITERATIONS | mjw.OverflowType.LS_ITERATIONS)
+        self.state_0, self.state_1 = model.state(), model.state()
+        self.control = model.control()
+
+        # Per-DoF PD parameters (the asset's gains times gain_scale), shared by all worlds.
+        dofs = sk.dof_arrays()
+        dev = self.device
+        self.kp = wp.array((dofs["stiffness"] * config.gain_scale).astype(np.float32), device=dev)
+        self.kd = wp.array((dofs["damping"] * config.gain_scale).astype(np.float32), device=dev)
+        self.effort_limit = wp.array(dofs["effort_limit"].astype(np.float32), device=dev)
+        self.action_offset = wp.full(sk.NUM_DOFS, config.action_offset, dtype=float, device=dev)
+        self.action_scale = wp.full(sk.NUM_DOFS, config.action_scale, dtype=float, device=dev)
+
+        self._actions = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
+        self._targets = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
+        self._torques = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
+        self._power = wp.zeros(n, dtype=float, device=dev)
+        self._body_lin_vel = wp.zeros(n * sk.NUM_BODIES, dtype=wp.vec3, device=dev)
+        self._root_com = wp.vec3(*model.body_com.numpy()[0].tolist())
+
+        # Staging buffers for resets (rows of the masked worlds are used).
+        self._reset_mask = wp.zeros(n + 1, dtype=bool, device=dev)  # +1: Newton's global world slot
+        self._reset_root_pos = wp.zeros((n, 3), dtype=float, device=dev)
+        self._reset_root_quat = wp.zeros((n, 4), dtype=float, device=dev)
+        self._reset_root_lin_vel = wp.zeros((n, 3), dtype=float, device=dev)
+        self._reset_root_ang_vel = wp.zeros((n, 3), dtype=float, device=dev)
+        self._reset_q = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
+        self._reset_qd = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
+
+        self._make_views()
+        self._graph = None
+        if config.use_graph:
+            self._simulate()  # warm-up: compiles kernels and lets the solver allocate outside capture
+            with wp.ScopedCapture(device=dev) as capture:
+                self._simulate()
+            self._graph = capture.graph
+        self.stand_all()
+
+    def stand_all(self) -> None:
+        """Every world in the zero pose at rest, soles just above the ground, solver buffers cleared."""
+        n = self.num_worlds
+        zeros = torch.zeros(n, sk.NUM_DOFS, device=self.torch_device)
+        root_pos = torch.tensor([0.0, 0.0, standing_height()], device=self.torch_device).repeat(n, 1)
+        root_quat = torch.tensor([0.0, 0.0, 0.0, 1.0], device=self.torch_device).repeat(n, 1)
+        self.actions.zero_()
+        self.reset(torch.arange(n, device=self.torch_device), root_pos, root_quat, zeros)
+
+    # ------------------------------------------------------------------ views
+    def _make_views(self) -> None:
+        n, nb = self.num_worlds, sk.NUM_BODIES
+        jq = wp.to_torch(self.state_0.joint_q).view(n, COORDS_PER_WORLD)
+        jqd = wp.to_torch(self.state_0.joint_qd).view(n, DOFS_PER_WORLD)
+        body_q = wp.to_torch(self.state_0.body_q).view(n, nb, 7)
+        body_qd = wp.to_torch(self.state_0.body_qd).view(n, nb, 6)
+        lin = wp.to_torch(self._body_lin_vel).view(n, nb, 3)
+        self.root_pos = jq[:, 0:3]  # world frame, m
+        self.root_quat = jq[:, 3:7]  # x, y, z, w
+        self.joint_q = jq[:, 7:]  # (N, 69) hinge angles, rad
+        self.joint_qd = jqd[:, 6:]  # (N, 69) rad/s
+        self.root_ang_vel = jqd[:, 3:6]  # world frame, rad/s
+        self.body_pos = body_q[..., 0:3]  # (N, 24, 3)
+        self.body_quat = body_q[..., 3:7]  # (N, 24, 4) x, y, z, w
+        self.body_lin_vel = lin  # (N, 24, 3) velocity of each body's origin, world frame
+        self.body_ang_vel = body_qd[..., 3:6]  # (N, 24, 3)
+        self.root_lin_vel = lin[:, 0]  # origin velocity of the pelvis
+        self.actions = wp.to_torch(self._actions)  # (N, 69): write actions here, then step()
+        self.joint_targets = wp.to_torch(self._targets)  # (N, 69) PD targets of the last step
+        self.torques = wp.to_torch(self._torques)  # (N, 69) PD torques of the last substep
+        self.power = wp.to_torch(self._power)  # (N,) mean over substeps of sum |tau * qd|, W
+
+    # ------------------------------------------------------------------ stepping
+    def _simulate(self) -> None:
+        cfg, n, dev = self.config, self.num_worlds, self.device
+        wp.launch(
+            pd_kernels.actions_to_targets,
+            dim=(n, sk.NUM_DOFS),
+            inputs=[self._actions, self.action_offset, self.action_scale, COORDS_PER_WORLD, 7],
+            outputs=[self.control.joint_target_q, self._targets, self._power],
+            device=dev,
+        )
+        explicit = int(cfg.pd_mode == "explicit")
+        for _ in range(cfg.substeps):
+            wp.launch(
+                pd_kernels.pd_torques,
+                dim=(n, sk.NUM_DOFS),
+                inputs=[
+                    self._targets, self.state_0.joint_q, self.state_0.joint_qd, self.kp, self.kd,
+                    self.effort_limit, COORDS_PER_WORLD, 7, DOFS_PER_WORLD, 6, 1.0 / cfg.substeps, explicit,
+                ],
+                outputs=[self.control.joint_f, self._torques, self._power],
+                device=dev,
+            )
+            self.solver.step(self.state_0, self.state_1, self.control, None, cfg.physics_dt)
+            self.state_0, self.state_1 = self.state_1, self.state_0
+        self._update_body_velocities()
+
+    def _update_body_velocities(self) -> None:
+        wp.launch(
+            state_kernels.body_origin_velocity,
+            dim=self.model.body_count,
+            inputs=[self.state_0.body_q, self.state_0.body_qd, self.model.body_com],
+            outputs=[self._body_lin_vel],
+            device=self.device,
+        )
+
+    def step(self, actions: torch.Tensor | None = None) -> None:
+        """One control step: PD targets from ``self.actions`` (or ``actions``), 4 physics substeps."""
+        if actions is not None:
+            self.set_actions(actions)
+        if self._graph is not None:
+            wp.capture_launch(self._graph)
+        else:
+            self._simulate()
+
+    def set_actions(self, actions: torch.Tensor) -> None:
+        expected = (self.num_worlds, sk.NUM_DOFS)
+        if not isinstance(actions, torch.Tensor) or tuple(actions.shape) != expected:
+            shape = tuple(actions.shape) if isinstance(actions, torch.Tensor) else type(actions).__name__
+            raise ValueError(f"actions must be a torch tensor of shape {expected}, got {shape}")
+        self.actions.copy_(actions)
+
+    # ------------------------------------------------------------------ resets
+    def reset(
+        self,
+        env_ids: torch.Tensor,
+        root_pos: torch.Tensor,
+        root_quat: torch.Tensor,
+        joint_q: torch.Tensor,
+        root_lin_vel: torch.Tensor | None = None,
+        root_ang_vel: torch.Tensor | None = None,
+        joint_qd: torch.Tensor | None = None,
+    ) -> None:
+        """Set the worlds ``env_ids`` (indices, or a bool mask of length N) to the given states.
+
+        Values are shaped (len(env_ids), ...); velocities default to zero; quaternions are
+        x, y, z, w. Forward kinematics is applied to these worlds only; others are untouched.
+        """
+        ids = self._ids(env_ids)
+        k = int(ids.numel())
+        tensors = {
+            "root_pos": (root_pos, 3), "root_quat": (root_quat, 4), "joint_q": (joint_q, sk.NUM_DOFS),
+            "root_lin_vel": (root_lin_vel, 3), "root_ang_vel": (root_ang_vel, 3), "joint_qd": (joint_qd, sk.NUM_DOFS),
+        }  # fmt: skip
+        for name, (t, width) in tensors.items():
+            if t is not None and tuple(t.shape) != (k, width):
+                raise ValueError(f"reset: {name} must have shape ({k}, {width}), got {tuple(t.shape)}")
+        staged = {
+            "root_pos": self._reset_root_pos, "root_quat": self._reset_root_quat, "joint_q": self._reset_q,
+            "root_lin_vel": self._reset_root_lin_vel, "root_ang_vel": self._reset_root_ang_vel,
+            "joint_qd": self._reset_qd,
+        }  # fmt: skip
+        for name, buf in staged.items():
+            view = wp.to_torch(buf)
+            value = tensors[name][0]
+            view[ids] = 0.0 if value is None else value.to(view.device, view.dtype)
+        mask = wp.to_torch(self._reset_mask)
+        mask.zero_()
+        mask[ids] = True
+        self.apply_reset()
+
+    def reset_buffers(self) -> dict[str, wp.array]:
+        """The staging arrays that :meth:`apply_reset` reads (for kernels that reset in place)."""
+        return {
+            "mask": self._reset_mask, "root_pos": self._reset_root_pos, "root_quat": self._reset_root_quat,
+            "root_lin_vel": self._reset_root_lin_vel, "root_ang_vel": self._reset_root_ang_vel,
+            "joint_q": self._reset_q, "joint_qd": self._reset_qd,
+        }  # fmt: skip
+
+    def apply_reset(self) -> None:
+        """Write the staged states of the masked worlds, clear their solver warm-start, run FK.
+
+        Pure kernel launches on the device, so it can run inside a captured graph."""
+        n, dev = self.num_worlds, self.device
+        wp.launch(
+            state_kernels.write_world_state,
+            dim=n,
+            inputs=[
+                self._reset_mask, self._reset_root_pos, self._reset_root_quat, self._reset_root_lin_vel,
+                self._reset_root_ang_vel, self._reset_q, self._reset_qd, self._root_com,
+                COORDS_PER_WORLD, DOFS_PER_WORLD,
+            ],
+            outputs=[self.state_0.joint_q, self.state_0.joint_qd],
+            device=dev,
+        )
+        from newton import StateFlags
+
+        self.solver.reset(self.state_0, world_mask=self._reset_mask, flags=int(StateFlags(0)))
+        self._eval_fk(self._reset_mask[:n])
+
+    def refresh_kinematics(self) -> None:
+        """Recompute body poses and velocities of all worlds from joint_q / joint_qd."""
+        self._eval_fk(None)
+
+    def _eval_fk(self, mask: wp.array | None) -> None:
+        import newton
+
+        newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0, mask=mask)
+        self._update_body_velocities()
+
+    def _ids(self, env_ids) -> torch.Tensor:
+        t = torch.as_tensor(env_ids, device=self.torch_device)
+        if t.dtype == torch.bool:
+            if t.shape != (self.num_worlds,):
+                raise ValueError(f"a reset mask must have shape ({self.num_worlds},), got {tuple(t.shape)}")
+            return t.nonzero().flatten()
+        t = t.flatten().long()
+        if t.numel() and (int(t.min()) < 0 or int(t.max()) >= self.num_worlds):
+            raise ValueError(f"env ids must lie in [0, {self.num_worlds}), got {t.tolist()}")
+        return t
+
+
+def standing_height(clearance: float = 0.005) -> float:
+    """Root height that puts the soles ``clearance`` above z = 0 in the zero pose."""
+    from farm_warp.motion.fk import zero_pose_lowest_point
+
+    return clearance - zero_pose_lowest_point()

@@ -1,0 +1,54 @@
+"""The PD kernels against a numpy reference, clamping included."""
+
+import numpy as np
+import warp as wp
+
+from farm_warp import skeleton as sk
+from farm_warp.kernels import pd
+
+
+def test_pd_torques_match_numpy_including_clamping():
+    rng = np.random.default_rng(0)
+    n, nd, coords, dofs = 5, sk.NUM_DOFS, 7 + sk.NUM_DOFS, 6 + sk.NUM_DOFS
+    g = sk.dof_arrays()
+    targets = rng.uniform(-3, 3, (n, nd)).astype(np.float32)
+    joint_q = rng.uniform(-3, 3, n * coords).astype(np.float32)
+    joint_qd = rng.uniform(-20, 20, n * dofs).astype(np.float32)
+    q = joint_q.reshape(n, coords)[:, 7:]
+    qd = joint_qd.reshape(n, dofs)[:, 6:]
+    expected = np.clip(g["stiffness"] * (targets - q) - g["damping"] * qd, -g["effort_limit"], g["effort_limit"])
+    assert (np.abs(expected) == 500.0).any() and (np.abs(expected) < 500.0).any()  # both regimes covered
+
+    joint_f = wp.zeros(n * dofs, dtype=float)
+    torques = wp.zeros((n, nd), dtype=float)
+    power = wp.zeros(n, dtype=float)
+    f32 = lambda a: wp.array(a.astype(np.float32))  # noqa: E731
+    wp.launch(
+        pd.pd_torques,
+        dim=(n, nd),
+        inputs=[wp.array(targets), wp.array(joint_q), wp.array(joint_qd), f32(g["stiffness"]), f32(g["damping"]),
+                f32(g["effort_limit"]), coords, 7, dofs, 6, 0.25, 1],
+        outputs=[joint_f, torques, power],
+    )
+    np.testing.assert_allclose(torques.numpy(), expected, rtol=1e-5, atol=1e-3)
+    np.testing.assert_allclose(joint_f.numpy().reshape(n, dofs)[:, 6:], expected, rtol=1e-5, atol=1e-3)
+    assert np.all(joint_f.numpy().reshape(n, dofs)[:, :6] == 0.0)  # the free root is never actuated
+    np.testing.assert_allclose(power.numpy(), 0.25 * np.abs(expected * qd).sum(1), rtol=1e-4)
+
+
+def test_actions_map_to_targets_with_clamping_and_nan_guard():
+    n, nd, coords = 3, sk.NUM_DOFS, 7 + sk.NUM_DOFS
+    actions = np.linspace(-2, 2, n * nd).reshape(n, nd).astype(np.float32)
+    actions[2, 5] = np.nan
+    offset = np.full(nd, 0.1, np.float32)
+    scale = np.full(nd, np.pi, np.float32)
+    target_q = wp.zeros(n * coords, dtype=float)
+    targets = wp.zeros((n, nd), dtype=float)
+    power = wp.array(np.ones(n, np.float32))
+    wp.launch(pd.actions_to_targets, dim=(n, nd), inputs=[wp.array(actions), wp.array(offset), wp.array(scale), coords, 7],
+              outputs=[target_q, targets, power])
+    a = np.nan_to_num(actions, nan=0.0).clip(-1, 1)
+    expected = 0.1 + np.pi * a
+    np.testing.assert_allclose(targets.numpy(), expected, rtol=1e-6)
+    np.testing.assert_allclose(target_q.numpy().reshape(n, coords)[:, 7:], expected, rtol=1e-6)
+    assert np.all(power.numpy() == 0.0)
