@@ -96,7 +96,6 @@ def main(argv: list[str] | None = None) -> None:
     worlds = args.worlds or ([1024, 4096, 16384] if gpu else [1, 16, 64])
     steps = args.steps or (200 if gpu else 30)
     cfg = SimConfig()
-    wp.config.quiet = True
     for mode in ("implicit", "explicit"):
         emit(pd_variant(mode, args.device))
     for n in worlds:

@@ -10,6 +10,10 @@ from typing import Callable
 
 import warp as wp
 
+from farm_warp import quiet_warp
+
+quiet_warp()
+
 
 def default_device() -> str:
     return "cuda" if wp.is_cuda_available() else "cpu"

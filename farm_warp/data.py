@@ -1,0 +1,122 @@
+"""Motion data tools.
+
+    python -m farm_warp.data import ~/AMASS/CMU ~/AMASS/KIT --out amass.npz   # AMASS .npz -> one library
+    python -m farm_warp.data inspect amass.npz                                # clips, durations, fps
+    python -m farm_warp.data stats embedded amass.npz --png speeds.png        # joint-speed statistics
+
+``import`` skips files it cannot use (naming each with the problem) and still writes the
+rest; the output file appears only once complete. Motion arguments accept a library
+file, a folder or file of AMASS clips, or ``embedded`` (the default DeepMimic clips).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from farm_warp.motion.clip import MotionFileError
+
+
+def cmd_import(args) -> int:
+    from farm_warp.motion.library import MotionLibrary
+    from farm_warp.motion.sources import find_amass_files, import_amass
+
+    files = []
+    for p in args.paths:
+        p = Path(p)
+        if not p.exists():
+            print(f"  SKIP  {p}: no such file or folder", file=sys.stderr)
+            continue
+        files += find_amass_files(p)
+    if not files:
+        print("error: no .npz files found in the given paths", file=sys.stderr)
+        return 1
+    dataset = args.dataset or (Path(args.paths[0]).name if len(args.paths) == 1 else Path(args.out).stem)
+    report = import_amass(files, dataset=dataset, progress=not args.quiet)
+    for line in report.lines():
+        print(line)
+    if not report.imported:
+        print(f"error: none of the {len(files)} files could be imported; {args.out} not written", file=sys.stderr)
+        return 1
+    library = MotionLibrary.from_clips([c for _, c in report.imported])
+    library.save(args.out)
+    total = library.durations.sum()
+    print(f"wrote {args.out}: {library.num_clips} clips, {library.num_frames} frames ({total / 60:.1f} min); "
+          f"{len(report.skipped)} of {len(files)} files skipped")  # fmt: skip
+    return 0
+
+
+def cmd_inspect(args) -> int:
+    from farm_warp.motion.sources import load_motions
+
+    library = load_motions([args.motions], progress=not args.quiet)
+    print(f"{library.num_clips} clips, {library.num_frames} frames, {library.durations.sum():.1f} s; "
+          f"datasets: {', '.join(library.datasets)}")  # fmt: skip
+    print(f"{'clip':40s} {'dataset':16s} {'frames':>7s} {'seconds':>8s} {'fps':>5s}")
+    for c in library.clips:
+        print(f"{c.name[:40]:40s} {c.dataset[:16]:16s} {c.num_frames:7d} {c.duration:8.2f} {c.fps:5.0f}")
+    return 0
+
+
+def cmd_stats(args) -> int:
+    import numpy as np
+
+    from farm_warp.motion.sources import load_spec
+    from farm_warp.motion.stats import clip_speed_table, frame_joint_speed, plot_speed_survival
+
+    per_dataset = {}
+    print(f"{'clip':40s} {'dataset':16s} {'mean m/s':>9s} {'peak m/s':>9s}")
+    for spec in args.motions:
+        library = load_spec(spec, progress=not args.quiet)
+        label = Path(spec).stem if spec != "embedded" else "embedded (DeepMimic)"
+        for row in clip_speed_table(library):
+            print(f"{row['clip'][:40]:40s} {row['dataset'][:16]:16s} {row['mean_joint_speed']:9.3f} "
+                  f"{row['peak_joint_speed']:9.3f}")  # fmt: skip
+        per_dataset[label] = np.concatenate([frame_joint_speed(library, i) for i in range(library.num_clips)])
+    for label, v in per_dataset.items():
+        print(f"{label}: {len(v)} frames, mean {v.mean():.3f} m/s, 95th percentile {np.percentile(v, 95):.3f} m/s")
+    if args.png:
+        plot_speed_survival(per_dataset, args.png)
+        print(f"wrote {args.png}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m farm_warp.data", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--quiet", action="store_true", help="no progress bars")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("import", parents=[common], help="AMASS .npz files or folders -> one motion library file")
+    p.add_argument("paths", nargs="+", help="AMASS .npz files or folders (searched recursively)")
+    p.add_argument("--out", required=True, help="library file to write (.npz)")
+    p.add_argument("--dataset", help="dataset label of the clips (default: the folder name)")
+    p.set_defaults(func=cmd_import)
+    p = sub.add_parser("inspect", parents=[common], help="list the clips of a motion source")
+    p.add_argument("motions", help="library file, AMASS folder/file, or 'embedded'")
+    p.set_defaults(func=cmd_inspect)
+    p = sub.add_parser("stats", parents=[common], help="per-clip mean and peak joint speed, and their survival function")
+    p.add_argument("motions", nargs="+", help="one or more motion sources (each is one dataset)")
+    p.add_argument("--png", help="write the survival-function plot here")
+    p.set_defaults(func=cmd_stats)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from farm_warp import quiet_warp
+
+    quiet_warp()
+    if getattr(args, "out", None) and not str(args.out).endswith(".npz"):
+        print(f"error: --out {args.out}: a motion library file must end in .npz", file=sys.stderr)
+        return 2
+    try:
+        return args.func(args)
+    except (MotionFileError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,180 @@
+"""The canonical clip: 30 fps root trajectory + 69 hinge angles, and everything FK derives from them."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from farm_warp import skeleton as sk
+from farm_warp.motion import rotations as rot
+from farm_warp.motion.fk import forward_kinematics, lowest_point
+
+FPS = 30.0
+GROUND_CLEARANCE = 0.005  # m between a clip's lowest point and the ground
+MAX_ABS_TRANSLATION = 1000.0  # m; beyond this a file is not a human motion in metres
+MAX_ROOT_SPEED = 30.0  # m/s between consecutive frames; faster is a teleport or a unit error
+
+
+class MotionFileError(ValueError):
+    """A motion file that cannot be used; the message names the file and the problem."""
+
+    def __init__(self, path: str | Path, problem: str):
+        self.path = str(path)
+        self.problem = problem
+        super().__init__(f"{path}: {problem}")
+
+
+@dataclass
+class Clip:
+    """One motion at 30 fps. Quaternions are x, y, z, w; all arrays float32, frames first."""
+
+    name: str
+    source: str
+    root_pos: np.ndarray  # (T, 3)
+    root_quat: np.ndarray  # (T, 4)
+    joint_q: np.ndarray  # (T, 69) hinge angles
+    joint_qd: np.ndarray  # (T, 69)
+    body_pos: np.ndarray  # (T, 24, 3)
+    body_quat: np.ndarray  # (T, 24, 4)
+    body_lin_vel: np.ndarray  # (T, 24, 3) velocity of body origins, world frame
+    body_ang_vel: np.ndarray  # (T, 24, 3) world frame
+    fps: float = FPS
+    weight: float = 1.0
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.root_pos.shape[0])
+
+    @property
+    def duration(self) -> float:
+        """Seconds from the first to the last frame."""
+        return (self.num_frames - 1) / self.fps
+
+
+def check_finite(path: str | Path, name: str, a: np.ndarray) -> None:
+    if not np.all(np.isfinite(a)):
+        bad = np.argwhere(~np.isfinite(a))[0]
+        raise MotionFileError(path, f"'{name}' has NaN or inf values (first at index {tuple(int(i) for i in bad)})")
+
+
+def check_translation(path: str | Path, trans: np.ndarray, fps: float) -> None:
+    if np.abs(trans).max() > MAX_ABS_TRANSLATION:
+        raise MotionFileError(path, f"absurd translation: |trans| reaches {np.abs(trans).max():.3g} m (expected metres)")
+    if len(trans) > 1:
+        speed = np.linalg.norm(np.diff(trans, axis=0), axis=-1).max() * fps
+        if speed > MAX_ROOT_SPEED:
+            raise MotionFileError(path, f"absurd translation: the root jumps at {speed:.3g} m/s between frames")
+
+
+def finite_difference(x: np.ndarray, dt: float) -> np.ndarray:
+    """Central differences in time (one-sided at the ends): (T, ...) -> (T, ...)."""
+    if len(x) < 2:
+        return np.zeros_like(x)
+    return np.gradient(x, dt, axis=0)
+
+
+def angular_velocity(quat: np.ndarray, dt: float) -> np.ndarray:
+    """World angular velocity of quaternion tracks (T, ..., 4), central differences."""
+    q = torch.as_tensor(quat, dtype=torch.float64)
+    if len(q) < 2:
+        return np.zeros((*quat.shape[:-1], 3))
+    w = torch.empty(*q.shape[:-1], 3, dtype=torch.float64)
+    w[1:-1] = rot.angular_velocity(q[:-2], q[2:], 2 * dt)
+    w[0] = rot.angular_velocity(q[0], q[1], dt)
+    w[-1] = rot.angular_velocity(q[-2], q[-1], dt)
+    return w.numpy()
+
+
+def unwrap_angles(joint_q: np.ndarray) -> np.ndarray:
+    """Remove 2 pi jumps along time, then shift each track by whole turns so it centres in (-pi, pi]."""
+    q = np.unwrap(joint_q, axis=0)
+    turns = np.round(q.mean(axis=0) / (2 * np.pi))
+    return q - 2 * np.pi * turns
+
+
+def make_clip(
+    name: str,
+    source: str,
+    root_pos: np.ndarray,
+    root_quat: np.ndarray,
+    joint_q: np.ndarray,
+    fps: float = FPS,
+    ground: bool = True,
+    weight: float = 1.0,
+    meta: dict | None = None,
+) -> Clip:
+    """Derive body states by FK and finite differences; optionally lift the clip to the ground."""
+    t = root_pos.shape[0]
+    if t < 2:
+        raise MotionFileError(source, f"a clip needs at least 2 frames, got {t}")
+    if root_pos.shape != (t, 3) or root_quat.shape != (t, 4) or joint_q.shape != (t, sk.NUM_DOFS):
+        raise MotionFileError(
+            source,
+            f"inconsistent shapes: root_pos {root_pos.shape}, root_quat {root_quat.shape}, joint_q {joint_q.shape}",
+        )
+    for key, a in (("root_pos", root_pos), ("root_quat", root_quat), ("joint_q", joint_q)):
+        check_finite(source, key, a)
+    joint_q = unwrap_angles(np.asarray(joint_q, dtype=np.float64))
+    rp = torch.as_tensor(root_pos, dtype=torch.float64).clone()
+    rq = rot.normalize(torch.as_tensor(root_quat, dtype=torch.float64))
+    # Sign-continuous quaternions: interpolation between neighbours then never flips.
+    rq = _continuous(rq)
+    body_pos, body_quat = forward_kinematics(rp, rq, torch.as_tensor(joint_q))
+    if ground:
+        shift = GROUND_CLEARANCE - float(lowest_point(body_pos, body_quat).min())
+        rp[:, 2] += shift
+        body_pos[..., 2] += shift
+    body_quat = _continuous(body_quat)
+    dt = 1.0 / fps
+    f32 = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
+    return Clip(
+        name=name,
+        source=source,
+        root_pos=f32(rp.numpy()),
+        root_quat=f32(body_quat[:, 0].numpy()),
+        joint_q=f32(joint_q),
+        joint_qd=f32(finite_difference(joint_q, dt)),
+        body_pos=f32(body_pos.numpy()),
+        body_quat=f32(body_quat.numpy()),
+        body_lin_vel=f32(finite_difference(body_pos.numpy(), dt)),
+        body_ang_vel=f32(angular_velocity(body_quat.numpy(), dt)),
+        fps=float(fps),
+        weight=float(weight),
+        meta=dict(meta or {}),
+    )
+
+
+def _continuous(q: torch.Tensor) -> torch.Tensor:
+    """Flip quaternion signs along time (dim 0) so consecutive frames have a positive dot product."""
+    q = q.clone()
+    for i in range(1, len(q)):
+        flip = (q[i] * q[i - 1]).sum(-1, keepdim=True) < 0
+        q[i] = torch.where(flip, -q[i], q[i])
+    return q
+
+
+def resample(times_src: np.ndarray, fps_out: float, pos: dict[str, np.ndarray], quats: dict[str, np.ndarray]):
+    """Resample tracks given at ``times_src`` (s) to ``fps_out`` by interpolation (lerp / slerp).
+
+    Returns the new times and dicts of resampled arrays; the last output frame is at or
+    before the last source time, so no extrapolation happens."""
+    duration = float(times_src[-1] - times_src[0])
+    n_out = int(np.floor(duration * fps_out + 1e-6)) + 1
+    t_out = times_src[0] + np.arange(n_out) / fps_out
+    idx = np.clip(np.searchsorted(times_src, t_out, side="right") - 1, 0, len(times_src) - 2)
+    span = times_src[idx + 1] - times_src[idx]
+    alpha = np.clip((t_out - times_src[idx]) / np.where(span > 0, span, 1.0), 0.0, 1.0)
+    out_pos = {}
+    for k, a in pos.items():
+        w = alpha.reshape(-1, *([1] * (a.ndim - 1)))
+        out_pos[k] = (1 - w) * a[idx] + w * a[idx + 1]
+    out_quat = {}
+    for k, q in quats.items():
+        qt = torch.as_tensor(q, dtype=torch.float64)
+        w = torch.as_tensor(alpha, dtype=torch.float64).reshape(-1, *([1] * (q.ndim - 1)))
+        out_quat[k] = rot.slerp(qt[idx], qt[idx + 1], w).numpy()
+    return t_out, out_pos, out_quat

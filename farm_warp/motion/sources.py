@@ -1,0 +1,95 @@
+"""Where motions come from: ``--motions`` arguments resolved to one MotionLibrary.
+
+A spec is a motion library file (``.npz`` written by ``farm_warp.data import``), a folder
+or single file of AMASS ``.npz`` clips (imported on the fly), or ``embedded`` (the
+retargeted DeepMimic clips, also the default when no spec is given). Each spec becomes
+one dataset, named after the file or folder, for per-dataset evaluation.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from farm_warp.motion.amass import load_amass
+from farm_warp.motion.clip import Clip, MotionFileError
+from farm_warp.motion.library import MotionLibrary
+from farm_warp.utils.progress import progress_bar
+
+EMBEDDED = "embedded"
+
+
+@dataclass
+class ImportReport:
+    imported: list[tuple[Path, Clip]] = field(default_factory=list)
+    skipped: list[tuple[Path, str]] = field(default_factory=list)
+
+    def lines(self) -> list[str]:
+        out = [f"  ok    {p}  ({c.num_frames} frames, {c.duration:.2f} s)" for p, c in self.imported]
+        out += [f"  SKIP  {p}: {why}" for p, why in self.skipped]
+        return out
+
+
+def find_amass_files(path: Path) -> list[Path]:
+    if path.is_dir():
+        return sorted(p for p in path.rglob("*.npz") if p.is_file())
+    return [path]
+
+
+def import_amass(paths: list[Path], dataset: str | None = None, progress: bool = True) -> ImportReport:
+    """Import AMASS files one by one; a bad file is skipped and reported, never fatal."""
+    report = ImportReport()
+    for p in progress_bar(paths, desc="importing", unit="file", disable=not progress):
+        try:
+            clip = load_amass(p)
+        except MotionFileError as e:
+            report.skipped.append((p, e.problem))
+            continue
+        if dataset:
+            clip.meta["dataset"] = dataset
+        report.imported.append((p, clip))
+    # Names must be unique within a library: disambiguate same-named files from different folders.
+    seen: dict[str, int] = {}
+    for p, clip in report.imported:
+        if clip.name in seen:
+            clip.name = f"{p.parent.name}/{clip.name}"
+        seen[clip.name] = seen.get(clip.name, 0) + 1
+    return report
+
+
+def load_spec(spec: str, device: str = "cpu", progress: bool = True) -> MotionLibrary:
+    if spec == EMBEDDED:
+        from farm_warp.motion.deepmimic import default_library
+
+        return default_library(device=device, progress=progress)
+    path = Path(spec)
+    if not path.exists():
+        raise MotionFileError(path, f"no such file or folder (use a motion library .npz, a folder of AMASS .npz "
+                                    f"files, or '{EMBEDDED}')")  # fmt: skip
+    if path.is_file() and MotionLibrary.is_library_file(path):
+        return MotionLibrary.load(path, device=device)
+    files = find_amass_files(path)
+    if not files:
+        raise MotionFileError(path, "contains no .npz motion files")
+    report = import_amass(files, dataset=path.stem if path.is_file() else path.name, progress=progress)
+    for p, why in report.skipped:
+        print(f"warning: skipped {p}: {why}", file=sys.stderr)
+    if not report.imported:
+        raise MotionFileError(path, f"no usable clips ({len(report.skipped)} files skipped, see warnings above)")
+    return MotionLibrary.from_clips([c for _, c in report.imported], device=device)
+
+
+def load_motions(specs: list[str] | None, device: str = "cpu", progress: bool = True) -> MotionLibrary:
+    """All specs in one library (``None`` or ``[]``: the embedded clips)."""
+    libraries = [load_spec(s, device=device, progress=progress) for s in (specs or [EMBEDDED])]
+    library = libraries[0] if len(libraries) == 1 else MotionLibrary.concat(libraries, device=device)
+    # The same clip name in two sources: qualify the later ones by their dataset.
+    seen: set[str] = set()
+    for clip in library.clips:
+        if clip.name in seen:
+            clip.name = f"{clip.dataset}/{clip.name}"
+        if clip.name in seen:
+            raise ValueError(f"clip {clip.name!r} appears twice in the motion sources {specs}")
+        seen.add(clip.name)
+    return library

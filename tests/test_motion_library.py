@@ -1,0 +1,88 @@
+"""MotionLibrary files, the batch importer's reports, and the data CLI."""
+
+import numpy as np
+import pytest
+
+from farm_warp import data as data_cli
+from farm_warp.motion.amass import load_amass
+from farm_warp.motion.clip import MotionFileError
+from farm_warp.motion.library import FRAME_ARRAYS, MotionLibrary
+from farm_warp.motion.sources import load_motions
+
+
+@pytest.fixture(scope="module")
+def asap_clips(asap_dir):
+    return [load_amass(p) for p in sorted(asap_dir.glob("*.npz"))[:3]]
+
+
+def test_library_packs_saves_and_loads(tmp_path, asap_clips):
+    lib = MotionLibrary.from_clips(asap_clips, dataset="asap")
+    assert lib.num_clips == 3 and lib.num_frames == sum(c.num_frames for c in asap_clips)
+    path = lib.save(tmp_path / "lib.npz")
+    back = MotionLibrary.load(path)
+    assert back.names == lib.names and back.datasets == ["asap"]
+    for k in FRAME_ARRAYS:
+        assert np.array_equal(back._np[k], lib._np[k])
+    c1 = back.clip_arrays(1)
+    assert np.array_equal(c1["body_pos"], asap_clips[1].body_pos)
+    assert np.allclose(back.durations, [c.duration for c in asap_clips])
+    # the torch views share the Warp arrays' memory
+    assert back.frames["body_pos"].data_ptr() == back.wp["body_pos"].ptr
+    assert back.manifest()[0]["name"] == asap_clips[0].name
+    sub = back.select([asap_clips[2].name])
+    assert sub.num_clips == 1 and np.array_equal(sub.clip_arrays(0)["joint_q"], asap_clips[2].joint_q)
+
+
+def test_a_failed_save_leaves_no_file(tmp_path, asap_clips, monkeypatch):
+    lib = MotionLibrary.from_clips(asap_clips)
+
+    def broken_savez(*args, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(np, "savez", broken_savez)
+    with pytest.raises(OSError, match="disk full"):
+        lib.save(tmp_path / "lib.npz")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_loading_something_else_names_the_file(tmp_path):
+    np.savez(tmp_path / "amass_like.npz", poses=np.zeros((3, 72)))
+    with pytest.raises(MotionFileError, match="not a farm_warp motion library") as e:
+        MotionLibrary.load(tmp_path / "amass_like.npz")
+    assert "amass_like.npz" in str(e.value)
+    with pytest.raises(MotionFileError, match="no such file"):
+        load_motions([str(tmp_path / "missing")])
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(MotionFileError, match="no .npz motion files"):
+        load_motions([str(tmp_path / "empty")])
+
+
+def test_import_cli_skips_bad_files_reports_them_and_writes_the_rest(tmp_path, asap_dir, capsys):
+    src = tmp_path / "mixed"
+    src.mkdir()
+    good = sorted(asap_dir.glob("*.npz"))[:2]
+    for p in good:
+        (src / p.name).write_bytes(p.read_bytes())
+    np.savez(src / "broken.npz", poses=np.full((4, 72), np.nan), trans=np.zeros((4, 3)), mocap_framerate=30.0)
+    out = tmp_path / "lib.npz"
+    assert data_cli.main(["import", str(src), "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "SKIP" in printed and "broken.npz" in printed and "NaN" in printed
+    lib = MotionLibrary.load(out)
+    assert sorted(lib.names) == sorted(p.stem for p in good) and lib.datasets == ["mixed"]
+    # nothing usable: exit 1 and no file
+    bad_only = tmp_path / "bad"
+    bad_only.mkdir()
+    (bad_only / "x.npz").write_text("junk")
+    assert data_cli.main(["import", str(bad_only), "--out", str(tmp_path / "none.npz"), "--quiet"]) == 1
+    assert not (tmp_path / "none.npz").exists()
+
+
+def test_inspect_and_stats_cli(tmp_path, asap_dir, capsys):
+    png = tmp_path / "speed.png"
+    assert data_cli.main(["stats", str(asap_dir), "--png", str(png), "--quiet"]) == 0
+    assert png.stat().st_size > 1000 and png.read_bytes()[:4] == b"\x89PNG"
+    out = capsys.readouterr().out
+    assert "video_walk_level1_filter_amass" in out and "peak" in out
+    assert data_cli.main(["inspect", str(asap_dir), "--quiet"]) == 0
+    assert "31 clips" in capsys.readouterr().out
