@@ -16,7 +16,16 @@ import torch
 
 from farm_warp import skeleton as sk
 from farm_warp.motion import rotations as rot
-from farm_warp.motion.clip import FPS, Clip, MotionFileError, check_finite, check_translation, make_clip, resample
+from farm_warp.motion.clip import (
+    FPS,
+    Clip,
+    MotionFileError,
+    check_finite,
+    check_translation,
+    continuous_hinge_angles,
+    make_clip,
+    resample,
+)
 
 # v_smpl = M v_ours: our x (forward) is SMPL's z, our y (left) SMPL's x, our z (up) SMPL's y.
 SMPL_FROM_OURS = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
@@ -109,8 +118,7 @@ def _quats_to_hinges(q_smpl: torch.Tensor, trans: torch.Tensor):
     qm = _basis_quat()
     root = rot.multiply(q_smpl[:, 0], qm)  # world rotation of our pelvis frame
     local = smpl_to_ours_local(q_smpl[:, list(sk.OURS_TO_SMPL[1:])])  # (T, 23, 4), our order
-    joint_q = rot.to_euler_xyz(local).reshape(len(trans), sk.NUM_DOFS)
-    return trans.numpy(), root.numpy(), joint_q.numpy()
+    return trans.numpy(), root.numpy(), continuous_hinge_angles(local)
 
 
 def load_amass(path: str | Path, name: str | None = None) -> Clip:

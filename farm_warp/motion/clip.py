@@ -89,11 +89,28 @@ def angular_velocity(quat: np.ndarray, dt: float) -> np.ndarray:
     return w.numpy()
 
 
-def unwrap_angles(joint_q: np.ndarray) -> np.ndarray:
-    """Remove 2 pi jumps along time, then shift each track by whole turns so it centres in (-pi, pi]."""
-    q = np.unwrap(joint_q, axis=0)
-    turns = np.round(q.mean(axis=0) / (2 * np.pi))
-    return q - 2 * np.pi * turns
+def continuous_hinge_angles(local_quat: torch.Tensor) -> np.ndarray:
+    """Hinge angles (T, 69) of each body's rotation relative to its parent (T, 23, 4), continuous over time.
+
+    Each rotation has two x-y-z angle triples, (a, b, c) and (a + pi, pi - b, c + pi), each
+    defined up to whole turns: per frame we keep the triple nearest the previous frame's,
+    so tracks never jump by 2 pi and stay smooth through b = +-90 degrees (a knee bent
+    past a right angle). The first frame starts from angles in (-pi, pi]."""
+    t = local_quat.shape[0]
+    target = rot.normalize(torch.as_tensor(local_quat, dtype=torch.float64))
+    primary = rot.to_euler_xyz(target).numpy()
+    alt = primary + np.array([np.pi, 0.0, np.pi])
+    alt[..., 1] = np.pi - primary[..., 1]
+    two_pi = 2 * np.pi
+    out = np.empty_like(primary)
+    out[0] = primary[0]
+    for i in range(1, t):
+        prev = out[i - 1]
+        c0 = primary[i] + two_pi * np.round((prev - primary[i]) / two_pi)
+        c1 = alt[i] + two_pi * np.round((prev - alt[i]) / two_pi)
+        pick = ((c1 - prev) ** 2).sum(-1, keepdims=True) < ((c0 - prev) ** 2).sum(-1, keepdims=True)
+        out[i] = np.where(pick, c1, c0)
+    return out.reshape(t, sk.NUM_DOFS)
 
 
 def make_clip(
@@ -118,7 +135,7 @@ def make_clip(
         )
     for key, a in (("root_pos", root_pos), ("root_quat", root_quat), ("joint_q", joint_q)):
         check_finite(source, key, a)
-    joint_q = unwrap_angles(np.asarray(joint_q, dtype=np.float64))
+    joint_q = np.asarray(joint_q, dtype=np.float64)
     rp = torch.as_tensor(root_pos, dtype=torch.float64).clone()
     rq = rot.normalize(torch.as_tensor(root_quat, dtype=torch.float64))
     # Sign-continuous quaternions: interpolation between neighbours then never flips.

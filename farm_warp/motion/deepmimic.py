@@ -26,7 +26,7 @@ import torch
 
 from farm_warp import skeleton as sk
 from farm_warp.motion import rotations as rot
-from farm_warp.motion.clip import FPS, Clip, MotionFileError, check_finite, make_clip, resample
+from farm_warp.motion.clip import FPS, Clip, MotionFileError, check_finite, continuous_hinge_angles, make_clip, resample
 from farm_warp.motion.fk import forward_kinematics, lowest_point
 
 DATA_DIR = Path(__file__).resolve().parents[1] / "assets" / "deepmimic"
@@ -35,7 +35,8 @@ CLIP_NAMES = (
     "roll", "crawl", "dance_a", "dance_b", "getup_faceup", "getup_facedown",
 )  # fmt: skip
 URDF_SCALE = 0.25
-RETARGET_VERSION = 3  # bump when the retargeting changes: cached results are then recomputed
+RETARGET_VERSION = 1  # part of the cache key, with the source of the modules below
+_CODE_FILES = ("deepmimic.py", "clip.py", "fk.py", "rotations.py")
 
 # Row layout after the duration: (joint, width) in order.
 ROW_LAYOUT = (
@@ -191,7 +192,7 @@ def _initial_pose(quat: dict) -> torch.Tensor:
         elbow = rel(f"{src}_elbow", f"{src}_shoulder")
         local[f"{side}_Elbow"] = rot.multiply(rot.multiply(rot.conjugate(down).expand(n, 4), elbow), down.expand(n, 4))
     q = torch.stack([local[b] for b in sk.BODY_NAMES[1:]], dim=1)
-    return rot.to_euler_xyz(q).reshape(n, sk.NUM_DOFS)
+    return torch.as_tensor(continuous_hinge_angles(q))
 
 
 def _source_contacts(pos: dict, quat: dict, skel: SourceSkeleton, scale: float, threshold: float = 0.03):
@@ -274,6 +275,8 @@ def cache_dir() -> Path:
 
 def _fingerprint(names: tuple[str, ...]) -> str:
     h = hashlib.sha256(f"retarget-v{RETARGET_VERSION}".encode())
+    for name in _CODE_FILES:  # any change to the retargeting code invalidates the cache
+        h.update((Path(__file__).parent / name).read_bytes())
     h.update((DATA_DIR / "humanoid.urdf").read_bytes())
     h.update(json.dumps(sk.OFFSETS, sort_keys=True).encode())
     for name in names:

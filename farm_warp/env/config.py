@@ -1,0 +1,68 @@
+"""Configuration of the tracking environment (MaskedMimic's FC tracker, as FARM uses it)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from farm_warp.articulation.config import SimConfig
+from farm_warp.env.terrain import TerrainConfig
+
+
+@dataclass
+class RewardConfig:
+    """r = sum_i w_i exp(-k_i e_i) - power_coef * sum |tau qd| (see farm_warp/kernels/rewards.py)."""
+
+    w_pos: float = 0.5
+    k_pos: float = 100.0
+    w_rot: float = 0.3
+    k_rot: float = 10.0
+    w_vel: float = 0.1
+    k_vel: float = 0.5
+    w_ang_vel: float = 0.1
+    k_ang_vel: float = 0.1
+    w_root_height: float = 0.2
+    k_root_height: float = 100.0
+    power_coef: float = 1e-5
+    power_free_steps: int = 5  # no power penalty in the first steps after a reset
+
+    @property
+    def max_reward(self) -> float:
+        return self.w_pos + self.w_rot + self.w_vel + self.w_ang_vel + self.w_root_height
+
+
+@dataclass
+class EnvConfig:
+    num_envs: int = 16
+    sim: SimConfig = field(default_factory=SimConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    terrain: TerrainConfig = field(default_factory=TerrainConfig)
+    future_frames: int = 15  # K target frames at t + k dt v, k = 1..K
+    # Frame-accelerated augmentation: v ~ U[speed_min, speed_max] per episode; fixed_speed overrides.
+    speed_min: float = 1.0
+    speed_max: float = 1.5
+    fixed_speed: float | None = None
+    termination_distance: float | None = 0.25  # m, any body this far from its reference; None: never
+    grace_steps: int = 5  # no termination in the first steps after a reset
+    max_episode_steps: int = 1000
+    start_at_zero_prob: float = 0.2  # otherwise a uniform start time
+    start_margin: float = 0.5  # s: random starts leave at least this much of the clip
+    reset_height_offset: float = 0.01  # m added to the reference root height at a reset
+    auto_reset: bool = True  # done envs restart at once (evaluation turns this off)
+    check_actions: bool = True  # raise on NaN / inf actions (one device sync per step)
+    seed: int = 0
+
+    def validate(self) -> None:
+        self.sim.validate()
+        self.terrain.validate()
+        if self.num_envs < 1:
+            raise ValueError(f"EnvConfig.num_envs must be >= 1, got {self.num_envs}")
+        if self.future_frames < 1:
+            raise ValueError(f"EnvConfig.future_frames must be >= 1, got {self.future_frames}")
+        if not 0 < self.speed_min <= self.speed_max:
+            raise ValueError(f"need 0 < speed_min <= speed_max, got {self.speed_min}, {self.speed_max}")
+        if self.fixed_speed is not None and self.fixed_speed <= 0:
+            raise ValueError(f"EnvConfig.fixed_speed must be positive, got {self.fixed_speed}")
+        if self.termination_distance is not None and self.termination_distance <= 0:
+            raise ValueError("EnvConfig.termination_distance must be positive (or None to disable)")
+        if not 0 <= self.start_at_zero_prob <= 1:
+            raise ValueError("EnvConfig.start_at_zero_prob must lie in [0, 1]")

@@ -1,0 +1,347 @@
+"""Batched motion-tracking environment: Newton world + motion library + Warp kernels, torch API.
+
+    env = TrackingEnv(EnvConfig(num_envs=16), motions, device="cpu")
+    obs = env.reset()                       # {"self": (N, 358), "targets": (N, K, 433), "terrain": (N, 256)}
+    obs, reward, terminated, truncated, info = env.step(actions)   # actions (N, 69) in [-1, 1]
+
+One step: PD control + 4 physics substeps, advance motion time by dt * v, reward and
+termination against the reference, reset of the done envs (reference state init),
+observations. Everything runs in Warp kernels on the env's device; on CUDA one step is
+one CUDA graph replay (a Warp CPU graph on cpu). The returned tensors are views of the
+env's buffers, valid until the next step: copy what you keep.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import torch
+import warp as wp
+
+from farm_warp import skeleton as sk
+from farm_warp.articulation.humanoid import HumanoidWorlds, resolve_device
+from farm_warp.env.config import EnvConfig
+from farm_warp.env.terrain import Terrain
+from farm_warp.kernels import episodes as ep
+from farm_warp.kernels import motion as motion_kernels
+from farm_warp.kernels import observations as obs_kernels
+from farm_warp.kernels import rewards as reward_kernels
+from farm_warp.kernels import terrain as terrain_kernels
+from farm_warp.motion.library import MotionLibrary
+from farm_warp.motion.reference import ReferenceSampler
+
+SELF_DIM = obs_kernels.SELF_DIM
+TARGET_DIM = obs_kernels.TARGET_DIM
+
+
+class TrackingEnv:
+    def __init__(self, config: EnvConfig, motions: MotionLibrary, device: str | None = "cpu"):
+        config.validate()
+        self.config = cfg = config
+        self.device = resolve_device(device)
+        self.torch_device = torch.device(wp.device_to_torch(self.device))
+        if self.device.is_cuda:
+            # Torch work (the policy, PPO) runs on Warp's stream: ordered with the env's kernels.
+            torch.cuda.set_stream(wp.stream_to_torch(self.device.stream))
+        self.num_envs = n = cfg.num_envs
+        self.motions = motions.to(str(self.device))
+        self.terrain = Terrain(cfg.terrain, str(self.device))
+        self.dt = cfg.sim.control_dt
+        self.art = HumanoidWorlds(n, str(self.device), dataclasses.replace(cfg.sim, use_graph=False),
+                                  add_ground=self.terrain.add_to)  # fmt: skip
+        dev = self.device
+        k = cfg.future_frames
+        lib = self.motions
+
+        # Episode state.
+        self._clip = wp.zeros(n, dtype=wp.int32, device=dev)
+        self._time = wp.zeros(n, dtype=float, device=dev)
+        self._speed = wp.ones(n, dtype=float, device=dev)
+        self._step = wp.zeros(n, dtype=wp.int32, device=dev)
+        self._anchor = wp.zeros(n, dtype=wp.vec2, device=dev)
+        self._origin = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self._counter = wp.zeros(1, dtype=wp.int32, device=dev)
+        weights = lib.weights.astype(np.float64)
+        if not np.all(np.isfinite(weights)) or weights.min() < 0 or weights.sum() <= 0:
+            raise ValueError("motion sampling weights must be finite, >= 0 and not all zero")
+        cumulative = np.cumsum(weights / weights.sum())
+        cumulative[-1] = 1.0 + 1e-6  # u in [0, 1) always finds a clip
+        self._cumulative = wp.array(cumulative.astype(np.float32), dtype=float, device=dev)
+        self._duration = wp.array(lib.durations, dtype=float, device=dev)
+
+        # Reference frames: now (reward, reset state) and K future targets (observations).
+        self.now = ReferenceSampler(lib, n, 1, first_offset=0, dt=self.dt)
+        self.targets = ReferenceSampler(lib, n, k, first_offset=1, dt=self.dt)
+        self._ref_q = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
+        self._ref_qd = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
+
+        # Outputs.
+        terrain_dim = cfg.terrain.obs_points**2
+        self._obs_self = wp.zeros((n, SELF_DIM), dtype=float, device=dev)
+        self._obs_targets = wp.zeros((n, k, TARGET_DIM), dtype=float, device=dev)
+        self._obs_terrain = wp.zeros((n, terrain_dim), dtype=float, device=dev)
+        self._reward = wp.zeros(n, dtype=float, device=dev)
+        self._terms = wp.zeros((n, reward_kernels.NUM_TERMS), dtype=float, device=dev)
+        self._terminated = wp.zeros(n, dtype=wp.bool, device=dev)
+        self._truncated = wp.zeros(n, dtype=wp.bool, device=dev)
+        self._mpjpe_g = wp.zeros(n, dtype=float, device=dev)
+        self._mpjpe_l = wp.zeros(n, dtype=float, device=dev)
+        self._max_err = wp.zeros(n, dtype=float, device=dev)
+        self._ref_speed = wp.zeros(n, dtype=float, device=dev)
+        self._episode_length = wp.zeros(n, dtype=wp.int32, device=dev)
+        self._reward_params = self._make_reward_params()
+        self._measure_params = self._make_reward_params()
+        self._measure_params.auto_reset = 0
+        self._start_params = self._make_start_params()
+
+        t = wp.to_torch
+        self.obs = {"self": t(self._obs_self), "targets": t(self._obs_targets), "terrain": t(self._obs_terrain)}
+        self.reward = t(self._reward)
+        self.terminated = t(self._terminated)
+        self.truncated = t(self._truncated)
+        self.info = {
+            "mpjpe_g": t(self._mpjpe_g),  # m, mean over bodies of |sim - ref| (global)
+            "mpjpe_l": t(self._mpjpe_l),  # m, the same relative to the roots
+            "max_body_error": t(self._max_err),  # m, what termination tests
+            "ref_speed": t(self._ref_speed),  # m/s, input of the router's speed labels
+            "reward_terms": t(self._terms),  # (N, 6): pos, rot, vel, ang_vel, root_height, power
+            "episode_length": t(self._episode_length),  # steps of the episode that just ended (where done)
+            "clip": t(self._clip),  # after the step (and any reset)
+            "time": t(self._time),
+            "speed": t(self._speed),
+        }
+        # Hinge angles of the reference at each env's current time: PD targets that replay the clip.
+        self.reference_joint_q = t(self._ref_q)
+        self._reset_mask = self.art.reset_buffers()["mask"]
+
+        self._graph = None
+        self.reset()
+        if cfg.sim.use_graph:
+            state = self._save_episode_state()
+            self._step_kernels()  # warm-up outside capture: compiles kernels, lets the solver allocate
+            with wp.ScopedCapture(device=dev) as capture:
+                self._step_kernels()
+            self._graph = capture.graph
+            self._restore_episode_state(state)
+
+    # ------------------------------------------------------------------ public API
+    def reset(self, clips: torch.Tensor | None = None, times: torch.Tensor | None = None,
+              speeds: torch.Tensor | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
+        """Reset every env: random episodes (clip by weight, start time, speed), or the given
+        clips (N,), start times (N,, default 0) and speeds (N,, default the fixed speed or 1)."""
+        n = self.num_envs
+        wp.to_torch(self._reset_mask).fill_(True)
+        wp.to_torch(self._reset_mask)[n] = False
+        if clips is None:
+            if times is not None or speeds is not None:
+                raise ValueError("reset(times=..., speeds=...) needs clips=... too")
+            self._reset_kernels(random_starts=True)
+        else:
+            clips = torch.as_tensor(clips, device=self.torch_device).long()
+            if clips.shape != (n,) or int(clips.min()) < 0 or int(clips.max()) >= self.motions.num_clips:
+                raise ValueError(f"clips must be {n} clip indices in [0, {self.motions.num_clips})")
+            fixed = self.config.fixed_speed or 1.0
+            times = torch.zeros(n, device=self.torch_device) if times is None else torch.as_tensor(times)
+            speeds = torch.full((n,), fixed, device=self.torch_device) if speeds is None else torch.as_tensor(speeds)
+            wp.to_torch(self._clip).copy_(clips.int())
+            wp.to_torch(self._time).copy_(times.to(self.torch_device, torch.float32))
+            wp.to_torch(self._speed).copy_(speeds.to(self.torch_device, torch.float32))
+            wp.to_torch(self._step).zero_()
+            self._reset_kernels(random_starts=False)
+        self._observe()
+        return self.obs
+
+    def step(self, actions: torch.Tensor):
+        """Apply actions (N, 69) in [-1, 1]; returns obs, reward, terminated, truncated, info."""
+        self._check_actions(actions)
+        self.art.actions.copy_(actions)
+        if self._graph is not None:
+            wp.capture_launch(self._graph)
+        else:
+            self._step_kernels()
+        return self.obs, self.reward, self.terminated, self.truncated, self.info
+
+    @property
+    def observation_shapes(self) -> dict[str, tuple[int, ...]]:
+        return {k: tuple(v.shape[1:]) for k, v in self.obs.items()}
+
+    def measure(self):
+        """Reward, terminated/truncated flags and metrics of the current state against the reference
+        at the envs' current times, without stepping or resetting anything."""
+        self._sample_now()
+        self._score(self._measure_params)
+        return self.reward, self.terminated, self.truncated, self.info
+
+    def set_state_to_reference(self) -> None:
+        """Put every env's simulated state exactly on its reference at the current time (and refresh obs)."""
+        mask = wp.to_torch(self._reset_mask)
+        mask.fill_(True)
+        mask[self.num_envs] = False
+        self._reset_kernels(random_starts=False, height_offset=0.0, keep_origin=True)
+        self._observe()
+
+    # ------------------------------------------------------------------ the step
+    def _step_kernels(self) -> None:
+        n, dev = self.num_envs, self.device
+        self.art._simulate()
+        wp.launch(ep.advance_time, dim=n, inputs=[self._speed, self.dt], outputs=[self._time, self._step], device=dev)
+        self._sample_now()
+        self._score(self._reward_params)
+        self._reset_kernels(random_starts=True)
+        self._observe()
+        wp.launch(ep.increment, dim=1, outputs=[self._counter], device=dev)
+
+    def _score(self, params: reward_kernels.RewardParams) -> None:
+        n, dev = self.num_envs, self.device
+        if self.terrain.rough:
+            wp.launch(terrain_kernels.offset_reference, dim=(n, 1), inputs=[self.terrain.grid, self._origin],
+                      outputs=[self.now.pos], device=dev)  # fmt: skip
+        body_q, lin, body_qd = self._sim_arrays()
+        wp.launch(
+            reward_kernels.tracking_reward,
+            dim=n,
+            inputs=[
+                params, body_q, lin, body_qd, self.now.pos, self.now.quat, self.now.lin_vel,
+                self.now.ang_vel, self.art._power, self._step, self._time, self._duration, self._clip,
+            ],
+            outputs=[self._reward, self._terms, self._terminated, self._truncated, self._mpjpe_g, self._mpjpe_l,
+                     self._max_err, self._episode_length, self._reset_mask],
+            device=dev,
+        )  # fmt: skip
+
+    def _reset_kernels(self, random_starts: bool, height_offset: float | None = None, keep_origin: bool = False) -> None:
+        """Start new episodes in the envs whose reset mask is set (all launches, no host work)."""
+        n, dev = self.num_envs, self.device
+        if random_starts:
+            wp.launch(
+                ep.sample_episode_starts,
+                dim=n,
+                inputs=[self._start_params, self._counter, self._reset_mask, self._cumulative, self._duration],
+                outputs=[self._clip, self._time, self._speed, self._step, self._anchor],
+                device=dev,
+            )
+        self._sample_now()
+        self._sample_reference_joints()
+        staged = self.art.reset_buffers()
+        wp.launch(
+            ep.write_reset_state,
+            dim=n,
+            inputs=[
+                self._reset_mask, self.now.pos, self.now.quat, self.now.lin_vel, self.now.ang_vel, self._ref_q,
+                self._ref_qd, self._anchor, self._origin_mode(keep_origin), self.terrain.grid,
+                self.config.reset_height_offset if height_offset is None else height_offset,
+            ],
+            outputs=[self._origin, staged["root_pos"], staged["root_quat"], staged["root_lin_vel"],
+                     staged["root_ang_vel"], staged["joint_q"], staged["joint_qd"]],
+            device=dev,
+        )  # fmt: skip
+        self.art.apply_reset()
+
+    def _origin_mode(self, keep: bool) -> int:
+        if not self.terrain.rough:
+            return int(ep.ORIGIN_ZERO)
+        return int(ep.ORIGIN_KEEP if keep else ep.ORIGIN_FROM_ANCHOR)
+
+    def _observe(self) -> None:
+        n, dev, k = self.num_envs, self.device, self.config.future_frames
+        self.targets.sample(self._clip, self._time, self._speed)
+        if self.terrain.rough:
+            wp.launch(terrain_kernels.offset_reference, dim=(n, k), inputs=[self.terrain.grid, self._origin],
+                      outputs=[self.targets.pos], device=dev)  # fmt: skip
+        body_q, lin, body_qd = self._sim_arrays()
+        wp.launch(obs_kernels.self_observation, dim=(n, sk.NUM_BODIES), inputs=[body_q, lin, body_qd, self.terrain.grid],
+                  outputs=[self._obs_self], device=dev)  # fmt: skip
+        wp.launch(
+            obs_kernels.target_observation,
+            dim=(n, k, sk.NUM_BODIES),
+            inputs=[body_q, self.targets.pos, self.targets.quat, self.targets.time, self.now.time, self._speed],
+            outputs=[self._obs_targets],
+            device=dev,
+        )
+        p = self.config.terrain.obs_points
+        wp.launch(terrain_kernels.terrain_observation, dim=(n, p, p),
+                  inputs=[self.terrain.grid, body_q, sk.NUM_BODIES, p, self.config.terrain.obs_spacing],
+                  outputs=[self._obs_terrain], device=dev)  # fmt: skip
+        wp.launch(obs_kernels.reference_speed, dim=n, inputs=[body_q, self.targets.pos, self._speed, self.dt],
+                  outputs=[self._ref_speed], device=dev)  # fmt: skip
+
+    def _sample_now(self) -> None:
+        self.now.sample(self._clip, self._time, self._speed)
+
+    def _sample_reference_joints(self) -> None:
+        lib = self.motions.wp
+        wp.launch(
+            motion_kernels.sample_joints,
+            dim=(self.num_envs, sk.NUM_DOFS),
+            inputs=[lib["clip_start"], lib["clip_frames"], lib["clip_fps"], lib["joint_q"], lib["joint_qd"],
+                    self._clip, self._time, self._speed],
+            outputs=[self._ref_q, self._ref_qd],
+            device=self.device,
+        )  # fmt: skip
+
+    def _sim_arrays(self):
+        return self.art.state_0.body_q, self.art._body_lin_vel, self.art.state_0.body_qd
+
+    # ------------------------------------------------------------------ helpers
+    def _check_actions(self, actions: torch.Tensor) -> None:
+        expected = (self.num_envs, sk.NUM_DOFS)
+        if not isinstance(actions, torch.Tensor) or tuple(actions.shape) != expected:
+            got = tuple(actions.shape) if isinstance(actions, torch.Tensor) else type(actions).__name__
+            raise ValueError(f"actions must be a torch tensor of shape {expected}, got {got}")
+        if self.config.check_actions:
+            bad = ~torch.isfinite(actions).all(dim=1)
+            if bad.any():
+                envs = bad.nonzero().flatten().tolist()
+                raise ValueError(f"actions contain NaN or inf in envs {envs[:16]}{'...' if len(envs) > 16 else ''}; "
+                                 "nothing was simulated")  # fmt: skip
+
+    def _make_reward_params(self) -> reward_kernels.RewardParams:
+        r, cfg = self.config.reward, self.config
+        p = reward_kernels.RewardParams()
+        p.w_pos, p.k_pos, p.w_rot, p.k_rot = r.w_pos, r.k_pos, r.w_rot, r.k_rot
+        p.w_vel, p.k_vel, p.w_ang, p.k_ang = r.w_vel, r.k_vel, r.w_ang_vel, r.k_ang_vel
+        p.w_height, p.k_height = r.w_root_height, r.k_root_height
+        p.power_coef, p.power_free_steps = r.power_coef, r.power_free_steps
+        p.termination_distance = cfg.termination_distance or 0.0
+        p.grace_steps, p.max_episode_steps, p.auto_reset = cfg.grace_steps, cfg.max_episode_steps, int(cfg.auto_reset)
+        return p
+
+    def _make_start_params(self) -> ep.StartParams:
+        cfg = self.config
+        p = ep.StartParams()
+        p.seed = cfg.seed
+        p.start_at_zero_prob = cfg.start_at_zero_prob
+        p.start_margin = cfg.start_margin
+        p.speed_min, p.speed_max = cfg.speed_min, cfg.speed_max
+        p.fixed_speed = cfg.fixed_speed or 0.0
+        p.anchor_spread = max(self.terrain.half - 3.0, 0.0)
+        return p
+
+    def _episode_arrays(self) -> list[wp.array]:
+        return [self._clip, self._time, self._speed, self._step, self._anchor, self._origin, self._counter]
+
+    def _save_episode_state(self) -> dict:
+        arts = self.art
+        return {
+            "episode": [wp.clone(a) for a in self._episode_arrays()],
+            "joint_q": wp.clone(arts.state_0.joint_q),
+            "joint_qd": wp.clone(arts.state_0.joint_qd),
+        }
+
+    def _restore_episode_state(self, state: dict) -> None:
+        """Undo the warm-up steps taken while capturing the graph: the env is as reset() left it."""
+        for dst, src in zip(self._episode_arrays(), state["episode"], strict=True):
+            wp.copy(dst, src)
+        wp.copy(self.art.state_0.joint_q, state["joint_q"])
+        wp.copy(self.art.state_0.joint_qd, state["joint_qd"])
+        mask = wp.to_torch(self._reset_mask)
+        mask.fill_(True)
+        mask[self.num_envs] = False
+        from newton import StateFlags
+
+        self.art.solver.reset(self.art.state_0, world_mask=self._reset_mask, flags=int(StateFlags(0)))
+        self.art.refresh_kinematics()
+        self._sample_now()
+        self._sample_reference_joints()
+        self._observe()

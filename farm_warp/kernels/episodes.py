@@ -1,0 +1,135 @@
+"""Episode bookkeeping on device: motion time, episode starts (reference state init), resets."""
+
+from __future__ import annotations
+
+import warp as wp
+
+from farm_warp.kernels.terrain import HeightGrid, terrain_height
+
+
+@wp.kernel
+def advance_time(env_speed: wp.array[float], dt: float, env_time: wp.array[float], episode_step: wp.array[wp.int32]):
+    i = wp.tid()
+    env_time[i] = env_time[i] + dt * env_speed[i]
+    episode_step[i] = episode_step[i] + 1
+
+
+@wp.kernel
+def increment(counter: wp.array[wp.int32]):
+    counter[0] = counter[0] + 1
+
+
+@wp.func
+def pick_clip(cumulative: wp.array[float], u: float):
+    """Index of the clip whose cumulative-weight interval holds u in [0, 1)."""
+    lo = int(0)
+    hi = cumulative.shape[0] - 1
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if cumulative[mid] > u:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
+
+
+@wp.struct
+class StartParams:
+    seed: int
+    start_at_zero_prob: float
+    start_margin: float  # s: random starts leave at least this much of the clip
+    speed_min: float
+    speed_max: float
+    fixed_speed: float  # > 0: every episode plays at this speed
+    anchor_spread: float  # m: half-width of the area where episodes are placed (rough terrain)
+
+
+@wp.kernel
+def sample_episode_starts(
+    params: StartParams,
+    counter: wp.array[wp.int32],
+    mask: wp.array[wp.bool],
+    cumulative_weight: wp.array[float],
+    clip_duration: wp.array[float],
+    env_clip: wp.array[wp.int32],
+    env_time: wp.array[float],
+    env_speed: wp.array[float],
+    episode_step: wp.array[wp.int32],
+    env_anchor: wp.array[wp.vec2],
+):
+    """For each masked env: a clip drawn by weight, a start time, a playback speed v."""
+    i = wp.tid()
+    if not mask[i]:
+        return
+    rng = wp.rand_init(params.seed, counter[0] * env_clip.shape[0] + i)
+    c = pick_clip(cumulative_weight, wp.randf(rng))
+    env_clip[i] = c
+    t0 = float(0.0)
+    if wp.randf(rng) >= params.start_at_zero_prob:
+        t0 = wp.randf(rng) * wp.max(clip_duration[c] - params.start_margin, 0.0)
+    env_time[i] = t0
+    if params.fixed_speed > 0.0:
+        env_speed[i] = params.fixed_speed
+    else:
+        env_speed[i] = wp.randf(rng, params.speed_min, params.speed_max)
+    episode_step[i] = 0
+    env_anchor[i] = wp.vec2(wp.randf(rng, -1.0, 1.0), wp.randf(rng, -1.0, 1.0)) * params.anchor_spread
+
+
+ORIGIN_ZERO = wp.constant(0)
+ORIGIN_FROM_ANCHOR = wp.constant(1)
+ORIGIN_KEEP = wp.constant(2)
+
+
+@wp.kernel
+def write_reset_state(
+    mask: wp.array[wp.bool],
+    ref_pos: wp.array3d[wp.vec3],
+    ref_quat: wp.array3d[wp.quat],
+    ref_lin_vel: wp.array3d[wp.vec3],
+    ref_ang_vel: wp.array3d[wp.vec3],
+    ref_q: wp.array2d[float],
+    ref_qd: wp.array2d[float],
+    env_anchor: wp.array[wp.vec2],
+    origin_mode: int,
+    grid: HeightGrid,
+    height_offset: float,
+    env_origin: wp.array[wp.vec3],
+    root_pos: wp.array2d[float],
+    root_quat: wp.array2d[float],
+    root_lin_vel: wp.array2d[float],
+    root_ang_vel: wp.array2d[float],
+    dof_q: wp.array2d[float],
+    dof_qd: wp.array2d[float],
+):
+    """Reference state initialisation: the simulated state of masked envs := the reference's.
+
+    ref_* is the (un-offset) reference at each env's start time. ``origin_mode``: the
+    episode stays where the clip is (ORIGIN_ZERO, flat ground), moves so the reference
+    root starts at the env's anchor (ORIGIN_FROM_ANCHOR, rough terrain), or keeps its
+    origin (ORIGIN_KEEP). The root is lifted by the terrain height under it, and by
+    ``height_offset`` to keep the feet off the ground."""
+    i = wp.tid()
+    if not mask[i]:
+        return
+    origin = wp.vec3(0.0, 0.0, 0.0)
+    if origin_mode == ORIGIN_FROM_ANCHOR:
+        a = env_anchor[i]
+        origin = wp.vec3(a[0] - ref_pos[i, 0, 0][0], a[1] - ref_pos[i, 0, 0][1], 0.0)
+    elif origin_mode == ORIGIN_KEEP:
+        origin = env_origin[i]
+    env_origin[i] = origin
+    p = ref_pos[i, 0, 0] + origin
+    q = ref_quat[i, 0, 0]
+    v = ref_lin_vel[i, 0, 0]
+    w = ref_ang_vel[i, 0, 0]
+    for j in range(3):
+        root_pos[i, j] = p[j]
+        root_lin_vel[i, j] = v[j]
+        root_ang_vel[i, j] = w[j]
+    root_pos[i, 2] = p[2] + terrain_height(grid, p[0], p[1]) + height_offset
+    for j in range(4):
+        root_quat[i, j] = q[j]
+    for j in range(dof_q.shape[1]):
+        dof_q[i, j] = ref_q[i, j]
+        dof_qd[i, j] = ref_qd[i, j]

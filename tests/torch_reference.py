@@ -1,0 +1,83 @@
+"""Plain torch versions of the env's observation and reward kernels (the tests' ground truth;
+benchmarks/bench_env.py also times them, eager and compiled)."""
+
+from __future__ import annotations
+
+import torch
+
+from farm_warp.motion import rotations as rot
+
+
+def _heading_inv(root_quat: torch.Tensor) -> torch.Tensor:
+    return rot.conjugate(rot.yaw_quat(root_quat))
+
+
+def self_obs(body_pos, body_quat, body_lin_vel, body_ang_vel, ground_height=None):
+    """(N, 24, ...) -> (N, 358)."""
+    n, nb = body_pos.shape[:2]
+    h_inv = _heading_inv(body_quat[:, 0])[:, None].expand(n, nb, 4)
+    root = body_pos[:, 0]
+    height = root[:, 2:3] - (0.0 if ground_height is None else ground_height(root[:, 0], root[:, 1])[:, None])
+    local_pos = rot.rotate(h_inv[:, 1:], body_pos[:, 1:] - root[:, None])
+    rots = rot.tan_norm(rot.multiply(h_inv, body_quat))
+    lin = rot.rotate(h_inv, body_lin_vel)
+    ang = rot.rotate(h_inv, body_ang_vel)
+    return torch.cat([height, local_pos.flatten(1), rots.flatten(1), lin.flatten(1), ang.flatten(1)], dim=1)
+
+
+def target_obs(body_pos, body_quat, ref_pos, ref_quat, ref_time, now_time, speed):
+    """Sim (N, 24, ...), reference frames (N, K, 24, ...) -> (N, K, 433)."""
+    n, k, nb = ref_pos.shape[:3]
+    heading = rot.yaw_quat(body_quat[:, 0])[:, None, None].expand(n, k, nb, 4)
+    h_inv = rot.conjugate(heading)
+    pos = body_pos[:, None].expand(n, k, nb, 3)
+    quat = body_quat[:, None].expand(n, k, nb, 4)
+    root = body_pos[:, 0][:, None, None].expand(n, k, nb, 3)
+    rel_body = rot.rotate(h_inv, ref_pos - pos)
+    rel_root = rot.rotate(h_inv, ref_pos - root)
+    diff = rot.multiply(rot.multiply(h_inv, rot.multiply(ref_quat, rot.conjugate(quat))), heading)
+    local = rot.multiply(h_inv, ref_quat)
+    per_body = torch.cat([rel_body, rel_root, rot.tan_norm(diff), rot.tan_norm(local)], dim=-1)  # (N, K, 24, 18)
+    time_feature = ((ref_time - now_time[:, None]) / speed[:, None])[..., None]
+    return torch.cat([per_body.flatten(2), time_feature], dim=-1)
+
+
+def terrain_obs(body_pos, body_quat, points: int, spacing: float, ground_height=None):
+    n = body_pos.shape[0]
+    half = 0.5 * (points - 1)
+    r, c = torch.meshgrid(torch.arange(points), torch.arange(points), indexing="ij")
+    local = torch.stack([(r - half) * spacing, (c - half) * spacing, torch.zeros_like(r, dtype=torch.float32)], -1)
+    local = local.reshape(1, -1, 3).to(body_pos).expand(n, -1, 3)
+    heading = rot.yaw_quat(body_quat[:, 0])[:, None].expand(n, points * points, 4)
+    p = body_pos[:, 0][:, None] + rot.rotate(heading, local)
+    h = torch.zeros_like(p[..., 0]) if ground_height is None else ground_height(p[..., 0], p[..., 1])
+    return body_pos[:, 0, 2:3] - h
+
+
+def reward(body_pos, body_quat, body_lin_vel, body_ang_vel, ref_pos, ref_quat, ref_lin_vel, ref_ang_vel, power,
+           episode_step, cfg):  # fmt: skip
+    """Sim and reference (N, 24, ...) -> reward (N,), terms (N, 6), mpjpe_g, mpjpe_l, max error."""
+    d = body_pos - ref_pos
+    e_pos = d.pow(2).sum(-1).mean(-1)
+    e_rot = rot.angle_between(body_quat, ref_quat).pow(2).mean(-1)
+    e_vel = (body_lin_vel - ref_lin_vel).pow(2).sum(-1).mean(-1)
+    e_ang = (body_ang_vel - ref_ang_vel).pow(2).sum(-1).mean(-1)
+    e_h = (body_pos[:, 0, 2] - ref_pos[:, 0, 2]).pow(2)
+    terms = torch.stack(
+        [
+            cfg.w_pos * torch.exp(-cfg.k_pos * e_pos),
+            cfg.w_rot * torch.exp(-cfg.k_rot * e_rot),
+            cfg.w_vel * torch.exp(-cfg.k_vel * e_vel),
+            cfg.w_ang_vel * torch.exp(-cfg.k_ang_vel * e_ang),
+            cfg.w_root_height * torch.exp(-cfg.k_root_height * e_h),
+            torch.where(episode_step > cfg.power_free_steps, -cfg.power_coef * power, torch.zeros_like(power)),
+        ],
+        dim=1,
+    )
+    dist = d.norm(dim=-1)
+    local = (body_pos - body_pos[:, :1]) - (ref_pos - ref_pos[:, :1])
+    return terms.sum(1), terms, dist.mean(-1), local.norm(dim=-1).mean(-1), dist.amax(-1)
+
+
+def reference_speed(body_pos, next_ref_pos, speed, dt):
+    return (next_ref_pos - body_pos).norm(dim=-1).mean(-1) / dt * speed
