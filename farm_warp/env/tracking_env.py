@@ -162,6 +162,25 @@ class TrackingEnv:
             self._step_kernels()
         return self.obs, self.reward, self.terminated, self.truncated, self.info
 
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        """Everything the next step depends on (physics, solver warm-start, episodes, RNG
+        counter), as CPU tensors: restoring it continues a rollout exactly."""
+        return {k: wp.to_torch(a).detach().cpu().clone() for k, a in self._persistent_arrays().items()}
+
+    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        arrays = self._persistent_arrays()
+        if set(state) != set(arrays):
+            raise ValueError(f"env state keys {sorted(state)} do not match {sorted(arrays)}")
+        for k, a in arrays.items():
+            view = wp.to_torch(a)
+            if tuple(state[k].shape) != tuple(view.shape):
+                raise ValueError(f"env state {k}: shape {tuple(state[k].shape)}, this env has {tuple(view.shape)} "
+                                 "(a different number of envs?)")  # fmt: skip
+            view.copy_(state[k].to(view.device))
+        self._sample_now()
+        self._sample_reference_joints()
+        self._observe()
+
     @property
     def observation_shapes(self) -> dict[str, tuple[int, ...]]:
         return {k: tuple(v.shape[1:]) for k, v in self.obs.items()}
@@ -317,6 +336,13 @@ class TrackingEnv:
         p.fixed_speed = cfg.fixed_speed or 0.0
         p.anchor_spread = max(self.terrain.half - 3.0, 0.0)
         return p
+
+    def _persistent_arrays(self) -> dict[str, wp.array]:
+        s0 = self.art.state_0
+        arrays = {f"episode.{i}": a for i, a in enumerate(self._episode_arrays())}
+        arrays.update({"joint_q": s0.joint_q, "joint_qd": s0.joint_qd, "body_q": s0.body_q, "body_qd": s0.body_qd,
+                       "body_lin_vel": self.art._body_lin_vel, "qacc_warmstart": self.art.solver.mjw_data.qacc_warmstart})  # fmt: skip
+        return arrays
 
     def _episode_arrays(self) -> list[wp.array]:
         return [self._clip, self._time, self._speed, self._step, self._anchor, self._origin, self._counter]

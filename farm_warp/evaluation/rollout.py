@@ -1,0 +1,141 @@
+"""Deterministic evaluation rollouts: every clip once from its first frame, one env per clip.
+
+Used by ``python -m farm_warp.evaluate`` and by the mining stage of training. A clip
+fails if its global MPJPE exceeds 0.5 m at any frame, or the humanoid falls (pelvis on
+the ground while the reference pelvis is not). Frames are env steps (1/30 s of playback);
+at speed v each covers v/30 s of the clip.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from farm_warp.env import EnvConfig, TrackingEnv
+from farm_warp.motion.library import MotionLibrary
+from farm_warp.motion.stats import frame_joint_speed
+from farm_warp.policy.actor_critic import ActorCritic
+from farm_warp.utils.progress import progress_bar
+
+FAIL_MPJPE = 0.5  # m
+FALL_PELVIS = 0.3  # m: the pelvis this low while the reference pelvis is above REF_UPRIGHT counts as a fall
+REF_UPRIGHT = 0.6
+
+
+@dataclass
+class ClipResult:
+    name: str
+    dataset: str
+    frames: int
+    success: bool
+    fell: bool
+    max_mpjpe_g: float  # m
+    mpjpe_g: float  # mm, mean over bodies and frames
+    mpjpe_l: float  # mm
+    vel_error: float  # mm/frame
+    acc_error: float  # mm/frame^2
+    mean_joint_speed: float  # m/s of the reference as played (x speed)
+    expert_share: list[float] | None = None  # fraction of frames with 0, 1, ..., E active experts
+    trace: dict[str, np.ndarray] = field(default_factory=dict)  # per-frame series of recorded clips
+
+
+def evaluate_clips(policy: ActorCritic, motions: MotionLibrary, device: str, speed: float = 1.0,
+                   max_envs: int = 1024, record: set[str] | None = None, progress: bool = True,
+                   env_config: EnvConfig | None = None) -> list[ClipResult]:  # fmt: skip
+    """Run ``policy`` deterministically on every clip of ``motions`` at playback ``speed``.
+
+    ``record``: clip names whose per-frame series (MPJPE, active experts, simulated and
+    reference body positions) are kept in ``ClipResult.trace`` for plots and USD export."""
+    record = record or set()
+    n_clips = motions.num_clips
+    n_envs = min(n_clips, max_envs)
+    base = env_config or EnvConfig()
+    cfg = EnvConfig(
+        num_envs=n_envs, sim=base.sim, reward=base.reward, future_frames=base.future_frames,
+        terrain=type(base.terrain)(obs_points=base.terrain.obs_points, obs_spacing=base.terrain.obs_spacing),
+        fixed_speed=speed, termination_distance=None, auto_reset=False, check_actions=False,
+        reset_height_offset=0.0, max_episode_steps=10**9,
+    )  # fmt: skip
+    env = TrackingEnv(cfg, motions, device)
+    policy.eval()
+    results: list[ClipResult] = []
+    chunks = [list(range(s, min(s + n_envs, n_clips))) for s in range(0, n_clips, n_envs)]
+    bar = progress_bar(total=n_clips, desc=f"evaluating at {speed:g}x", unit="clip", disable=not progress)
+    for chunk in chunks:
+        results += _run_chunk(env, policy, motions, chunk, speed, record)
+        bar.update(len(chunk))
+    bar.close()
+    return results
+
+
+def _run_chunk(env: TrackingEnv, policy: ActorCritic, motions: MotionLibrary, chunk: list[int], speed: float,
+               record: set[str]) -> list[ClipResult]:  # fmt: skip
+    n = env.num_envs
+    dev = env.torch_device
+    clips = torch.tensor(chunk + [chunk[0]] * (n - len(chunk)), device=dev)  # pad with a repeated clip
+    durations = torch.as_tensor(motions.durations, device=dev)[clips]
+    steps = torch.floor(durations / (env.dt * speed) + 1e-4).long()  # frames after the first
+    total = int(steps.max())
+    obs = env.reset(clips=clips, times=torch.zeros(n, device=dev), speeds=torch.full((n,), speed, device=dev))
+    experts = policy.cfg.moe.num_experts + 1 if policy.is_moe else 0
+    acc = {k: torch.zeros(n, device=dev) for k in ("g", "l", "vel", "acc", "max", "n_vel", "n_acc")}
+    fell = torch.zeros(n, dtype=torch.bool, device=dev)
+    usage = torch.zeros(n, max(experts, 1), device=dev)
+    sim_hist = [env.art.body_pos.clone()]
+    ref_hist = [env.now.torch["pos"][:, 0].clone()]
+    want = [i for i, c in enumerate(chunk) if motions.clips[c].name in record]
+    traces = {i: {"mpjpe_g": [], "experts": [], "sim_pos": [sim_hist[0][i].cpu()], "ref_pos": [ref_hist[0][i].cpu()],
+                  "sim_quat": [env.art.body_quat[i].cpu().clone()], "ref_quat": [env.now.torch["quat"][i, 0].cpu()]}
+              for i in want}  # fmt: skip
+    for t in range(1, total + 1):
+        actions, _, _, aux = policy.act(obs, deterministic=True)
+        obs, _, _, _, info = env.step(actions)
+        live = (steps >= t).float()
+        sim, ref = env.art.body_pos.clone(), env.now.torch["pos"][:, 0].clone()
+        acc["g"] += info["mpjpe_g"] * live
+        acc["l"] += info["mpjpe_l"] * live
+        acc["max"] = torch.maximum(acc["max"], info["mpjpe_g"] * live)
+        fell |= (live > 0) & (sim[:, 0, 2] < FALL_PELVIS) & (ref[:, 0, 2] > REF_UPRIGHT)
+        d_sim, d_ref = sim - sim_hist[-1], ref - ref_hist[-1]
+        acc["vel"] += (d_sim - d_ref).norm(dim=-1).mean(-1) * live
+        acc["n_vel"] += live
+        if len(sim_hist) >= 2:
+            a_sim = d_sim - (sim_hist[-1] - sim_hist[-2])
+            a_ref = d_ref - (ref_hist[-1] - ref_hist[-2])
+            acc["acc"] += (a_sim - a_ref).norm(dim=-1).mean(-1) * live
+            acc["n_acc"] += live
+        sim_hist = [sim_hist[-1], sim]
+        ref_hist = [ref_hist[-1], ref]
+        if experts:
+            usage.scatter_add_(1, aux["active_experts"].long()[:, None], live[:, None])
+        for i, tr in traces.items():
+            if steps[i] >= t:
+                tr["mpjpe_g"].append(float(info["mpjpe_g"][i]))
+                tr["experts"].append(int(aux["active_experts"][i]) if experts else 0)
+                tr["sim_pos"].append(sim[i].cpu())
+                tr["ref_pos"].append(ref[i].cpu())
+                tr["sim_quat"].append(env.art.body_quat[i].cpu().clone())
+                tr["ref_quat"].append(env.now.torch["quat"][i, 0].cpu().clone())
+    frames = steps.clamp_min(1).float()
+    out = []
+    for i, c in enumerate(chunk):
+        info_c = motions.clips[c]
+        f = float(frames[i])
+        share = (usage[i] / f).tolist() if experts else None
+        max_g = float(acc["max"][i])
+        trace = {}
+        if i in traces:
+            trace = {k: (np.stack([x.numpy() for x in v]) if k.endswith(("pos", "quat")) else np.asarray(v))
+                     for k, v in traces[i].items()}  # fmt: skip
+        out.append(ClipResult(
+            name=info_c.name, dataset=info_c.dataset, frames=int(steps[i]),
+            success=bool(max_g <= FAIL_MPJPE and not fell[i]), fell=bool(fell[i]), max_mpjpe_g=max_g,
+            mpjpe_g=1000 * float(acc["g"][i]) / f, mpjpe_l=1000 * float(acc["l"][i]) / f,
+            vel_error=1000 * float(acc["vel"][i]) / max(float(acc["n_vel"][i]), 1.0),
+            acc_error=1000 * float(acc["acc"][i]) / max(float(acc["n_acc"][i]), 1.0),
+            mean_joint_speed=float(frame_joint_speed(motions, c).mean()) * speed,
+            expert_share=share, trace=trace,
+        ))  # fmt: skip
+    return out

@@ -1,0 +1,79 @@
+"""Policy sizes and FARM's mixture-of-experts options. Sizes are config, not code."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+# FARM's ablations (Table 3) as one switch:
+#   res_moe   residual MoE + speed-aware router (SAR) + dynamic expert assignment (DEA): FARM
+#   fa_only   no MoE: the base policy fine-tuned on accelerated motions
+#   no_sar    Res-MoE without the router's speed supervision
+#   top1      hard top-1 routing over {base only, expert 1, ..., expert E}
+#   top2      hard top-2 routing over the experts
+#   full_moe  FARM with the base transformer and encoders trained too
+MoEVariant = Literal["res_moe", "fa_only", "no_sar", "top1", "top2", "full_moe"]
+
+
+@dataclass
+class MoEConfig:
+    variant: MoEVariant = "res_moe"
+    num_experts: int = 2
+    router_hidden: int = 256
+    lambda_speed: float = 1.0  # weight of the router's cross-entropy on speed tertiles
+
+    @property
+    def uses_moe(self) -> bool:
+        return self.variant != "fa_only"
+
+    @property
+    def uses_sar(self) -> bool:
+        return self.variant in ("res_moe", "top1", "top2", "full_moe")
+
+    @property
+    def freezes_base(self) -> bool:
+        return self.variant in ("res_moe", "no_sar", "top1", "top2")
+
+
+@dataclass
+class PolicyConfig:
+    """The MaskedMimic FC tracker: tokens -> transformer encoder -> token 0 -> output MLP."""
+
+    token_dim: int = 512
+    encoder_hidden: tuple[int, ...] = (256, 256)  # self and target MLPs: obs -> 256 -> 256 -> token
+    terrain_hidden: tuple[int, ...] = (256,)
+    layers: int = 4
+    heads: int = 4
+    feedforward: int = 1024
+    output_hidden: tuple[int, ...] = (1024, 1024, 1024)
+    log_std: float = -2.9  # fixed exploration noise
+    critic_hidden: tuple[int, ...] = (1024, 1024, 1024, 1024)
+    moe: MoEConfig = field(default_factory=MoEConfig)
+
+    def validate(self) -> None:
+        if self.token_dim % self.heads:
+            raise ValueError(f"token_dim {self.token_dim} must be divisible by heads {self.heads}")
+        if self.moe.num_experts < 1:
+            raise ValueError("MoEConfig.num_experts must be >= 1")
+
+
+def paper_policy() -> PolicyConfig:
+    return PolicyConfig()
+
+
+def small_policy() -> PolicyConfig:
+    """Narrow and shallow: trains on a CPU in minutes; the same architecture otherwise."""
+    return PolicyConfig(
+        token_dim=64,
+        encoder_hidden=(128,),
+        terrain_hidden=(64,),
+        layers=2,
+        heads=2,
+        feedforward=128,
+        output_hidden=(256, 256),
+        critic_hidden=(256, 256),
+        moe=MoEConfig(router_hidden=64),
+    )
+
+
+POLICY_PRESETS = {"paper": paper_policy, "small": small_policy}

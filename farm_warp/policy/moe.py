@@ -1,0 +1,134 @@
+"""FARM's residual mixture of experts on top of a frozen FC tracker.
+
+Each expert is a copy (architecture and weights) of the base transformer followed by a
+zero-initialised Linear(D, D), so a fresh MoE policy acts exactly like its base. The
+router reads [token 0, token 1] of the input tokens (self and first target) and outputs
+p over E + 1 choices. Dynamic expert assignment (DEA): k = argmax p; experts 1..k run
+and z = z_base + sum_{i <= k} w_i Expert_i(z_in), with w_i = sum_{j >= i} p_j. The
+speed-aware router (SAR) is trained with cross-entropy against per-minibatch speed
+tertiles (see :func:`speed_labels`).
+"""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+from torch import nn
+
+from farm_warp.policy.config import MoEConfig, PolicyConfig
+from farm_warp.policy.layers import mlp
+from farm_warp.policy.tracker import FCTracker
+
+
+def dea_assignment(p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Dynamic expert assignment. p (B, E + 1) -> active (B, E) bool, weights (B, E).
+
+    Expert i (1-based) runs where argmax p >= i, weighted by w_i = sum_{j >= i} p_j."""
+    k = p.argmax(dim=-1)
+    e = p.shape[-1] - 1
+    index = torch.arange(1, e + 1, device=p.device)
+    active = k[:, None] >= index[None]
+    tail = torch.flip(torch.cumsum(torch.flip(p, dims=[-1]), dim=-1), dims=[-1])  # tail[:, i] = sum_{j >= i} p_j
+    return active, tail[:, 1:]
+
+
+def top1_assignment(p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Hard top-1 over {base only, expert 1..E}: only the argmax expert runs, weighted by its p."""
+    k = p.argmax(dim=-1)
+    index = torch.arange(1, p.shape[-1], device=p.device)
+    return k[:, None] == index[None], p[:, 1:]
+
+
+def top2_assignment(p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Hard top-2 over the experts: the two most probable experts run, weighted by their p."""
+    experts = p[:, 1:]
+    k = min(2, experts.shape[-1])
+    top = experts.topk(k, dim=-1).indices
+    active = torch.zeros_like(experts, dtype=torch.bool).scatter(1, top, True)
+    return active, experts
+
+
+ASSIGNMENTS = {"res_moe": dea_assignment, "no_sar": dea_assignment, "full_moe": dea_assignment,
+               "top1": top1_assignment, "top2": top2_assignment}  # fmt: skip
+
+
+def speed_labels(speed: torch.Tensor, num_classes: int) -> torch.Tensor:
+    """SAR labels: sort the minibatch by reference speed and split it into equal groups 0..C-1."""
+    n = speed.shape[0]
+    rank = torch.empty_like(speed, dtype=torch.long)
+    rank[speed.argsort(stable=True)] = torch.arange(n, device=speed.device)
+    return torch.div(rank * num_classes, n, rounding_mode="floor").clamp(max=num_classes - 1)
+
+
+class Expert(nn.Module):
+    def __init__(self, base: FCTracker, dim: int):
+        super().__init__()
+        self.transformer = copy.deepcopy(base.transformer)
+        self.proj = nn.Linear(dim, dim)
+        nn.init.zeros_(self.proj.weight)
+        nn.init.zeros_(self.proj.bias)
+
+    def forward(self, tokens: torch.Tensor) -> torch.Tensor:
+        return self.proj(self.transformer(tokens)[:, 0])
+
+
+class ResidualMoETracker(nn.Module):
+    def __init__(self, cfg: PolicyConfig, base: FCTracker):
+        super().__init__()
+        moe: MoEConfig = cfg.moe
+        if moe.variant not in ASSIGNMENTS:
+            raise ValueError(f"MoE variant {moe.variant!r} has no expert assignment")
+        self.variant = moe.variant
+        self.num_experts = moe.num_experts
+        self.base = base
+        self.experts = nn.ModuleList(Expert(base, cfg.token_dim) for _ in range(moe.num_experts))
+        self.router = mlp(2 * cfg.token_dim, (moe.router_hidden,), moe.num_experts + 1)
+        self.assign = ASSIGNMENTS[moe.variant]
+
+    def refresh_experts(self) -> None:
+        """Copy the base transformer into every expert (after loading base weights)."""
+        for expert in self.experts:
+            expert.transformer.load_state_dict(self.base.transformer.state_dict(), strict=True)
+
+    def forward(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
+        tokens, z = self.base.encode(obs)
+        logits = self.router(torch.cat([tokens[:, 0], tokens[:, 1]], dim=-1))
+        p = torch.softmax(logits.float(), dim=-1)
+        active, weights = self.assign(p)
+        delta = torch.zeros_like(z)
+        for i, expert in enumerate(self.experts):
+            rows = active[:, i].nonzero().flatten()
+            if rows.numel() == 0:
+                continue  # no sample needs this expert: skip its transformer entirely
+            out = expert(tokens[rows]) * weights[rows, i, None].to(z.dtype)
+            delta = delta.index_add(0, rows, out)
+        return self.base.decode(z + delta), {"router_logits": logits, "active_experts": active.sum(-1)}
+
+
+class BaseWeightsError(ValueError):
+    pass
+
+
+def check_keys(own: dict[str, torch.Tensor], state: dict[str, torch.Tensor], what: str) -> None:
+    """Raise naming every missing, unexpected or mis-shaped key of ``state`` against ``own``."""
+    missing = sorted(set(own) - set(state))
+    unexpected = sorted(set(state) - set(own))
+    shapes = sorted(k for k in set(own) & set(state) if tuple(own[k].shape) != tuple(state[k].shape))
+    if not (missing or unexpected or shapes):
+        return
+    parts = []
+    if missing:
+        parts.append(f"missing keys {missing[:12]}{' ...' if len(missing) > 12 else ''}")
+    if unexpected:
+        parts.append(f"unexpected keys {unexpected[:12]}{' ...' if len(unexpected) > 12 else ''}")
+    if shapes:
+        parts.append("shape mismatches " + ", ".join(f"{k}: {tuple(state[k].shape)} vs {tuple(own[k].shape)}"
+                                                     for k in shapes[:6]))  # fmt: skip
+    raise BaseWeightsError(f"{what} does not match the model: " + "; ".join(parts))
+
+
+def load_strict(module: nn.Module, state: dict[str, torch.Tensor], what: str) -> None:
+    """load_state_dict that names every missing, unexpected or mis-shaped key."""
+    check_keys(module.state_dict(), state, what)
+    module.load_state_dict(state, strict=True)

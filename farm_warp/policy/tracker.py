@@ -1,0 +1,93 @@
+"""The MaskedMimic "FC" (fully constrained) tracker: a token-based transformer policy.
+
+Tokens: the self observation (one token), each of the K target frames (shared MLP, one
+token each) and the terrain map (one token), plus a learned position embedding per
+token. A transformer encoder mixes them; token 0 of its output, z, goes through the
+output MLP to 69 action means squashed by tanh. Exploration noise is a fixed log-std.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from farm_warp.policy.config import PolicyConfig
+from farm_warp.policy.layers import mlp
+
+
+class Tokenizer(nn.Module):
+    def __init__(self, cfg: PolicyConfig, self_dim: int, target_dim: int, num_targets: int, terrain_dim: int):
+        super().__init__()
+        d = cfg.token_dim
+        self.self_encoder = mlp(self_dim, cfg.encoder_hidden, d)
+        self.target_encoder = mlp(target_dim, cfg.encoder_hidden, d)
+        self.terrain_encoder = mlp(terrain_dim, cfg.terrain_hidden, d)
+        self.position = nn.Parameter(torch.randn(num_targets + 2, d) * 0.02)
+
+    def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Normalised observations -> tokens (B, 1 + K + 1, D): self, targets, terrain."""
+        tokens = torch.cat(
+            [
+                self.self_encoder(obs["self"])[:, None],
+                self.target_encoder(obs["targets"]),
+                self.terrain_encoder(obs["terrain"])[:, None],
+            ],
+            dim=1,
+        )
+        return tokens + self.position
+
+
+class EncoderLayer(nn.Module):
+    """Post-norm transformer encoder layer (as torch's default), written out so that no
+    inference fast path changes numerics between a trainable and a frozen copy."""
+
+    def __init__(self, dim: int, heads: int, feedforward: int):
+        super().__init__()
+        self.heads = heads
+        self.qkv = nn.Linear(dim, 3 * dim)
+        self.out = nn.Linear(dim, dim)
+        self.ff = nn.Sequential(nn.Linear(dim, feedforward), nn.ReLU(), nn.Linear(feedforward, dim))
+        self.norm1 = nn.LayerNorm(dim)
+        self.norm2 = nn.LayerNorm(dim)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        b, t, d = x.shape
+        q, k, v = self.qkv(x).view(b, t, 3, self.heads, d // self.heads).permute(2, 0, 3, 1, 4)
+        a = F.scaled_dot_product_attention(q, k, v).transpose(1, 2).reshape(b, t, d)
+        x = self.norm1(x + self.out(a))
+        return self.norm2(x + self.ff(x))
+
+
+class Transformer(nn.Module):
+    def __init__(self, cfg: PolicyConfig):
+        super().__init__()
+        self.layers = nn.ModuleList(EncoderLayer(cfg.token_dim, cfg.heads, cfg.feedforward) for _ in range(cfg.layers))
+
+    def forward(self, tokens: torch.Tensor) -> torch.Tensor:
+        for layer in self.layers:
+            tokens = layer(tokens)
+        return tokens
+
+
+class FCTracker(nn.Module):
+    """Base policy: obs -> action means in [-1, 1]."""
+
+    def __init__(self, cfg: PolicyConfig, self_dim: int, target_dim: int, num_targets: int, terrain_dim: int,
+                 action_dim: int):  # fmt: skip
+        super().__init__()
+        self.tokenizer = Tokenizer(cfg, self_dim, target_dim, num_targets, terrain_dim)
+        self.transformer = Transformer(cfg)
+        self.head = mlp(cfg.token_dim, cfg.output_hidden, action_dim)
+
+    def encode(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        """Input tokens z_in and the transformer's token 0, z."""
+        tokens = self.tokenizer(obs)
+        return tokens, self.transformer(tokens)[:, 0]
+
+    def decode(self, z: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.head(z))
+
+    def forward(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
+        _, z = self.encode(obs)
+        return self.decode(z), {}

@@ -1,0 +1,26 @@
+"""PPO hyper-parameters."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass
+class PPOConfig:
+    horizon: int = 32  # env steps per rollout
+    epochs: int = 5
+    minibatches: int = 4
+    gamma: float = 0.99
+    lam: float = 0.95
+    clip: float = 0.2
+    value_clip: float = 0.2  # in normalised value units
+    max_grad_norm: float = 1.0
+    actor_lr: float = 2e-5  # base training (FARM fine-tuning: 1e-5)
+    critic_lr: float = 1e-4  # base training (FARM fine-tuning: 5e-5)
+    bf16: bool = False  # autocast the networks in bf16 on CUDA
+
+    def validate(self) -> None:
+        if self.horizon < 1 or self.epochs < 1 or self.minibatches < 1:
+            raise ValueError("PPOConfig: horizon, epochs and minibatches must be >= 1")
+        if not (0 < self.gamma <= 1 and 0 <= self.lam <= 1):
+            raise ValueError("PPOConfig: need 0 < gamma <= 1 and 0 <= lam <= 1")

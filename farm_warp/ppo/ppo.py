@@ -1,0 +1,106 @@
+"""PPO update for the ActorCritic, with FARM's router loss in the actor objective."""
+
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass
+
+import torch
+
+from farm_warp.policy.actor_critic import ActorCritic
+from farm_warp.policy.moe import speed_labels
+from farm_warp.ppo import losses
+from farm_warp.ppo.config import PPOConfig
+from farm_warp.ppo.storage import RolloutStorage
+
+
+@dataclass
+class UpdateStats:
+    actor_loss: float
+    critic_loss: float
+    router_loss: float
+    router_accuracy: float
+    clip_fraction: float
+    approx_kl: float
+    advantage_std: float
+
+    def as_dict(self) -> dict[str, float]:
+        return dict(self.__dict__)
+
+
+class PPO:
+    def __init__(self, policy: ActorCritic, cfg: PPOConfig, generator: torch.Generator, lambda_speed: float = 0.0):
+        cfg.validate()
+        self.policy = policy
+        self.cfg = cfg
+        self.generator = generator
+        self.lambda_speed = lambda_speed  # > 0 only for MoE variants with a speed-aware router
+        self.actor_params = policy.trainable_actor_parameters()
+        self.critic_params = list(policy.critic.parameters())
+        self.actor_opt = torch.optim.Adam(self.actor_params, lr=cfg.actor_lr)
+        self.critic_opt = torch.optim.Adam(self.critic_params, lr=cfg.critic_lr)
+
+    def autocast(self):
+        device = self.policy.log_std.device
+        if self.cfg.bf16 and device.type == "cuda":
+            return torch.autocast("cuda", dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
+    def returns(self, storage: RolloutStorage, last_values: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        rewards = losses.bootstrap_truncations(storage.rewards, storage.values, storage.truncated, self.cfg.gamma)
+        return losses.gae(rewards, storage.values, storage.dones, last_values, self.cfg.gamma, self.cfg.lam)
+
+    def update(self, storage: RolloutStorage, last_values: torch.Tensor) -> UpdateStats:
+        """last_values: raw value estimates of the observations after the rollout."""
+        cfg, policy = self.cfg, self.policy
+        advantages, returns = self.returns(storage, last_values)
+        policy.value_norm.update(returns)
+        adv = losses.normalize_advantages(advantages).flatten()
+        ret_n = policy.value_norm(returns).flatten()
+        old_v_n = policy.value_norm(storage.values).flatten()
+        obs = storage.flat_obs()
+        actions, old_logp = storage.flat("actions"), storage.flat("log_probs")
+        speed = storage.flat("ref_speed")
+        total = adv.shape[0]
+        size = max(total // cfg.minibatches, 1)
+        sums = {k: 0.0 for k in UpdateStats.__dataclass_fields__ if k != "advantage_std"}
+        count = 0
+        for _ in range(cfg.epochs):
+            order = torch.randperm(total, device=adv.device, generator=self.generator)
+            for start in range(0, total - size + 1, size):
+                idx = order[start : start + size]
+                norm = policy.normalize({k: v[idx] for k, v in obs.items()})
+                with self.autocast():
+                    mean, aux = policy.actor_mean(norm)
+                    value = policy.value(norm).float()
+                logp = policy.distribution(mean.float()).log_prob(actions[idx]).sum(-1)
+                actor_loss, clip_frac = losses.surrogate_loss(logp, old_logp[idx], adv[idx], cfg.clip)
+                r_loss = torch.zeros((), device=adv.device)
+                r_acc = torch.zeros((), device=adv.device)
+                if "router_logits" in aux:
+                    logits = aux["router_logits"]
+                    labels = speed_labels(speed[idx], logits.shape[-1])
+                    r_loss = losses.router_loss(logits, labels)
+                    r_acc = (logits.argmax(-1) == labels).float().mean()
+                c_loss = losses.value_loss(value, old_v_n[idx], ret_n[idx], cfg.value_clip)
+                self.actor_opt.zero_grad(set_to_none=True)
+                self.critic_opt.zero_grad(set_to_none=True)
+                (actor_loss + self.lambda_speed * r_loss + c_loss).backward()
+                torch.nn.utils.clip_grad_norm_(self.actor_params, cfg.max_grad_norm)
+                torch.nn.utils.clip_grad_norm_(self.critic_params, cfg.max_grad_norm)
+                self.actor_opt.step()
+                self.critic_opt.step()
+                with torch.no_grad():
+                    kl = (old_logp[idx] - logp).mean()
+                for k, v in (("actor_loss", actor_loss), ("critic_loss", c_loss), ("router_loss", r_loss),
+                             ("router_accuracy", r_acc), ("clip_fraction", clip_frac), ("approx_kl", kl)):  # fmt: skip
+                    sums[k] += float(v.detach())
+                count += 1
+        return UpdateStats(**{k: v / count for k, v in sums.items()}, advantage_std=float(advantages.std()))
+
+    def state_dict(self) -> dict:
+        return {"actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.actor_opt.load_state_dict(state["actor_opt"])
+        self.critic_opt.load_state_dict(state["critic_opt"])

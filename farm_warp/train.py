@@ -1,0 +1,135 @@
+"""Train humanoid motion trackers with FARM.
+
+The FARM pipeline, in three commands:
+
+  1. python -m farm_warp.train --stage base --motions amass.npz --out runs/base
+        PPO-trains the FC transformer tracker on the motions at normal speed.
+  2. python -m farm_warp.train --stage mine --base-checkpoint runs/base --motions amass.npz --out runs/mine
+        Plays every clip at 1.25x with the base policy and lists those it fails
+        (global MPJPE > 0.5 m at any frame) in runs/mine/mined_clips.json.
+  3. python -m farm_warp.train --stage farm --base-checkpoint runs/base --clips runs/mine/mined_clips.json \\
+        --motions amass.npz --out runs/farm
+        Fine-tunes the residual mixture of experts on the mined clips with each episode
+        played at a random speed in [1.0, 1.5].
+
+With no arguments it trains a base policy on the embedded DeepMimic clips with the preset
+that suits the machine (small on a CPU: a few minutes; paper on a GPU). Runs write
+progress.csv, TensorBoard logs (tensorboard --logdir runs) and checkpoints; --resume
+continues a run exactly where its checkpoint left it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from farm_warp.motion.clip import MotionFileError
+from farm_warp.policy.config import MoEVariant
+from farm_warp.training.checkpoint import CheckpointError
+
+VARIANTS = MoEVariant.__args__  # type: ignore[attr-defined]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m farm_warp.train", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p.add_argument("--stage", choices=("base", "mine", "farm"), default="base", help="pipeline stage (default: base)")
+    p.add_argument("--motions", nargs="+", metavar="SPEC",
+                   help="motion library .npz, folder/file of AMASS .npz, or 'embedded' (default: embedded)")
+    p.add_argument("--device", help="cpu, cuda or cuda:N (default: cuda if present, else cpu)")
+    p.add_argument("--num-envs", type=int, help="parallel envs (default: 16 for small, 4096 for paper)")
+    p.add_argument("--preset", choices=("small", "paper"),
+                   help="network sizes and rates (default: small on cpu, paper on cuda)")
+    p.add_argument("--iterations", type=int, help="PPO iterations (default: 50 small, 10000 paper)")
+    p.add_argument("--out", help="run directory (default: runs/<stage>-<time>)")
+    p.add_argument("--resume", metavar="CKPT", help="checkpoint file or run directory to continue exactly")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--base-checkpoint", metavar="CKPT", help="base policy for --stage mine and farm")
+    p.add_argument("--clips", metavar="JSON", help="clip list for --stage farm (mined_clips.json)")
+    p.add_argument("--variant", choices=VARIANTS, default="res_moe", help="FARM variant / ablation (default: res_moe)")
+    p.add_argument("--speed", type=float, default=1.25, help="playback speed for --stage mine (default: 1.25)")
+    p.add_argument("--terrain", choices=("flat", "rough"), help="training ground (default: flat small, rough paper)")
+    p.add_argument("--bf16", action="store_true", help="bf16 autocast for the networks (CUDA)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from farm_warp import quiet_warp
+
+    quiet_warp()
+    try:
+        return run(args)
+    except (MotionFileError, CheckpointError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+def run(args) -> int:
+    from farm_warp.articulation.humanoid import resolve_device
+    from farm_warp.motion.sources import load_motions
+    from farm_warp.training.checkpoint import checkpoint_config, load_checkpoint
+    from farm_warp.training.config import make_config
+
+    device = str(resolve_device(args.device))
+    out = Path(args.out or f"runs/{args.stage}-{time.strftime('%Y%m%d-%H%M%S')}")
+    progress = not args.quiet
+
+    if args.stage == "mine":
+        from farm_warp.training.mining import mine
+
+        if not args.base_checkpoint:
+            raise ValueError("--stage mine needs --base-checkpoint")
+        ckpt = load_checkpoint(args.base_checkpoint)
+        motions = load_motions(args.motions or ckpt.get("motion_specs") or None, device=device, progress=progress)
+        path = out / "mined_clips.json"
+        report = mine(ckpt, motions, device, path, speed=args.speed, progress=progress)
+        print(f"{len(report['clips'])} of {motions.num_clips} clips fail at {args.speed:g}x "
+              f"(global MPJPE > {report['threshold_m']} m): wrote {path}")  # fmt: skip
+        return 0
+
+    from farm_warp.training.runner import Trainer
+
+    resume = load_checkpoint(args.resume) if args.resume else None
+    base = None
+    if resume is not None:
+        cfg = checkpoint_config(resume)
+        if args.iterations:
+            cfg.iterations = args.iterations
+        if args.out is None:
+            out = Path(resume["path"]).parent.parent  # runs/x/checkpoints/latest.pt -> runs/x
+        specs = args.motions or resume.get("motion_specs") or None
+    else:
+        preset = args.preset or ("paper" if device.startswith("cuda") else "small")
+        cfg = make_config(args.stage, preset, num_envs=args.num_envs, iterations=args.iterations, seed=args.seed,
+                          variant=args.variant, bf16=args.bf16, terrain=args.terrain)  # fmt: skip
+        specs = args.motions
+        if args.stage == "farm":
+            if not args.base_checkpoint:
+                raise ValueError("--stage farm needs --base-checkpoint (a checkpoint of --stage base)")
+            base = load_checkpoint(args.base_checkpoint)
+            specs = specs or base.get("motion_specs") or None
+    motions = load_motions(specs, device=device, progress=progress)
+    if resume is not None:
+        names = [m["name"] for m in resume.get("motion_manifest", [])]
+        if names and motions.names != names:  # e.g. a farm run trained on a mined subset
+            motions = motions.select(names)
+    elif args.stage == "farm" and args.clips:
+        from farm_warp.training.mining import read_clip_list
+
+        motions = motions.select(read_clip_list(args.clips))
+    print(f"{cfg.stage} training: preset {cfg.preset}, {cfg.env.num_envs} envs on {device}, {motions.num_clips} clips, "
+          f"{cfg.iterations} iterations -> {out}", file=sys.stderr)  # fmt: skip
+    trainer = Trainer(cfg, motions, device, out, motion_specs=specs, base_checkpoint=base, resume=resume,
+                      progress=progress)  # fmt: skip
+    values = trainer.train()
+    print(f"done: iteration {trainer.iteration}, reward {values.get('train/reward', float('nan')):.3f}, "
+          f"success {values.get('episode/success', float('nan')):.2f}; checkpoint {out / 'checkpoints' / 'latest.pt'}")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,40 @@
+"""Run logs: one CSV row and one TensorBoard scalar set per iteration."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+
+class RunLogger:
+    def __init__(self, out_dir: Path, resume: bool = False):
+        self.out_dir = out_dir
+        self.csv_path = out_dir / "progress.csv"
+        self._fields: list[str] | None = None
+        if resume and self.csv_path.exists():
+            with open(self.csv_path, newline="") as f:
+                self._fields = next(csv.reader(f), None)
+        from torch.utils.tensorboard import SummaryWriter
+
+        self.tb = SummaryWriter(log_dir=str(out_dir / "tensorboard"))
+
+    def log(self, iteration: int, values: dict[str, float]) -> None:
+        row = {"iteration": iteration, **values}
+        if self._fields is None:
+            self._fields = list(row)
+            with open(self.csv_path, "w", newline="") as f:
+                csv.writer(f).writerow(self._fields)
+        with open(self.csv_path, "a", newline="") as f:
+            csv.writer(f).writerow([_fmt(row.get(k, "")) for k in self._fields])
+        for k, v in values.items():
+            if isinstance(v, (int, float)) and math.isfinite(v):
+                self.tb.add_scalar(k, v, iteration)
+        self.tb.flush()
+
+    def close(self) -> None:
+        self.tb.close()
+
+
+def _fmt(v):
+    return f"{v:.6g}" if isinstance(v, float) else v

@@ -1,0 +1,51 @@
+"""Mining: the clips a base policy fails when they are played faster (FARM's data selection)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from farm_warp.evaluation.rollout import FAIL_MPJPE, evaluate_clips
+from farm_warp.motion.library import MotionLibrary
+from farm_warp.training.checkpoint import checkpoint_config, policy_from_checkpoint
+from farm_warp.utils.io import write_text_atomic
+
+MINED_FORMAT = "farm_warp.mined_clips/1"
+
+
+def mine(ckpt: dict, motions: MotionLibrary, device: str, out_path: Path, speed: float = 1.25,
+         threshold: float = FAIL_MPJPE, progress: bool = True) -> dict:  # fmt: skip
+    """Run the base policy deterministically on every clip at ``speed``; a clip is mined when its
+    global MPJPE exceeds ``threshold`` at any frame. Writes and returns the clip list."""
+    policy = policy_from_checkpoint(ckpt, device)
+    cfg = checkpoint_config(ckpt)
+    results = evaluate_clips(policy, motions, device, speed=speed, progress=progress, env_config=cfg.env)
+    failed = [r for r in results if r.max_mpjpe_g > threshold]
+    report = {
+        "format": MINED_FORMAT,
+        "checkpoint": ckpt.get("path"),
+        "speed": speed,
+        "threshold_m": threshold,
+        "clips": [r.name for r in failed],
+        "per_clip": [{"name": r.name, "dataset": r.dataset, "max_mpjpe_g_m": round(r.max_mpjpe_g, 4),
+                      "mined": r.max_mpjpe_g > threshold} for r in results],  # fmt: skip
+    }
+    write_text_atomic(out_path, json.dumps(report, indent=2) + "\n")
+    return report
+
+
+def read_clip_list(path: str | Path) -> list[str]:
+    """Clip names from a mining report (or a plain JSON list of names)."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{path}: no such clip list") from None
+    except (OSError, json.JSONDecodeError) as e:
+        raise ValueError(f"{path}: not a JSON clip list ({e})") from None
+    names = data.get("clips") if isinstance(data, dict) else data
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise ValueError(f"{path}: expected a list of clip names (or a mining report with 'clips')")
+    if not names:
+        raise ValueError(f"{path}: the clip list is empty (did the base policy fail no clip at the mining speed?)")
+    return names

@@ -1,0 +1,215 @@
+"""The training loop: rollouts in the tracking env, PPO updates, logs, checkpoints, exact resume."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import torch
+
+from farm_warp import skeleton as sk
+from farm_warp.env import TrackingEnv
+from farm_warp.motion.library import MotionLibrary
+from farm_warp.policy.actor_critic import ActorCritic
+from farm_warp.ppo import PPO, RolloutStorage
+from farm_warp.training.checkpoint import CheckpointError, save_checkpoint
+from farm_warp.training.config import TrainConfig
+from farm_warp.training.logger import RunLogger
+from farm_warp.utils.configs import to_dict
+from farm_warp.utils.progress import progress_bar
+
+REWARD_TERMS = ("pos", "rot", "vel", "ang_vel", "root_height", "power")
+
+
+class Trainer:
+    def __init__(self, cfg: TrainConfig, motions: MotionLibrary, device: str, out_dir: str | Path,
+                 motion_specs: list[str] | None = None, base_checkpoint: dict | None = None,
+                 resume: dict | None = None, progress: bool = True):  # fmt: skip
+        cfg.validate()
+        self.cfg = cfg
+        self.out_dir = Path(out_dir)
+        self.motion_specs = list(motion_specs or [])
+        self.progress = progress
+        torch.manual_seed(cfg.seed)
+        self.env = TrackingEnv(cfg.env, motions, device)
+        self.device = self.env.torch_device
+        self.manifest = self.env.motions.manifest()
+        shapes = self.env.observation_shapes
+        self.policy = ActorCritic(cfg.policy, shapes, sk.NUM_DOFS, moe=cfg.uses_moe).to(self.device)
+        self.base_checkpoint_path = None
+        if cfg.stage == "farm" and resume is None:
+            if base_checkpoint is None:
+                raise ValueError("--stage farm needs --base-checkpoint (a checkpoint of --stage base)")
+            self._load_base(base_checkpoint, shapes)
+        if cfg.uses_moe and cfg.policy.moe.freezes_base:
+            self.policy.freeze_base()
+        self.generator = torch.Generator(device=self.device).manual_seed(cfg.seed)
+        moe = cfg.policy.moe
+        lambda_speed = moe.lambda_speed if (cfg.uses_moe and moe.uses_sar) else 0.0
+        self.ppo = PPO(self.policy, cfg.ppo, self.generator, lambda_speed)
+        n = cfg.env.num_envs
+        self.storage = RolloutStorage(cfg.ppo.horizon, n, shapes, sk.NUM_DOFS, self.device)
+        self.episode_return = torch.zeros(n, device=self.device)
+        self.iteration = 0
+        self.env_steps = 0
+        if resume is not None:
+            self._restore(resume)
+        self.obs = self.env.obs
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.logger = RunLogger(self.out_dir, resume=resume is not None)
+
+    # ------------------------------------------------------------------ the loop
+    def train(self, iterations: int | None = None) -> dict[str, float]:
+        last = iterations or self.cfg.iterations
+        bar = progress_bar(total=last, desc=f"{self.cfg.stage} training", unit="it", disable=not self.progress)
+        bar.update(self.iteration)
+        values: dict[str, float] = {}
+        try:
+            while self.iteration < last:
+                values = self.train_iteration()
+                bar.set_postfix({"env-steps/s": f"{values['perf/env_steps_per_s']:.0f}",
+                                 "reward": f"{values['train/reward']:.3f}",
+                                 "success": f"{values['episode/success']:.2f}",
+                                 "ep_len": f"{values['episode/length']:.1f}"})  # fmt: skip
+                bar.update(1)
+                if self.iteration % self.cfg.checkpoint_every == 0 or self.iteration == last:
+                    self.save()
+        finally:
+            bar.close()
+            self.logger.close()
+        return values
+
+    def train_iteration(self) -> dict[str, float]:
+        t0 = time.perf_counter()
+        stats = self.rollout()
+        self._sync()
+        t1 = time.perf_counter()
+        with torch.no_grad():
+            norm = self.policy.normalize(self.obs)
+            last_values = self.policy.value_norm.denormalize(self.policy.value(norm).float())
+        update = self.ppo.update(self.storage, last_values)
+        if self.cfg.stage == "base":  # the fine-tuning stages keep the base's observation statistics
+            self.policy.update_normalizers(self.storage.obs)
+        self._sync()
+        t2 = time.perf_counter()
+        self.storage.clear()
+        self.iteration += 1
+        steps = self.cfg.ppo.horizon * self.cfg.env.num_envs
+        self.env_steps += steps
+        values = {**stats, **{f"loss/{k}" if "loss" in k else f"ppo/{k}": v for k, v in update.as_dict().items()}}
+        values.update({"perf/env_steps_per_s": steps / (t2 - t0), "perf/rollout_s": t1 - t0, "perf/update_s": t2 - t1,
+                       "env_steps": float(self.env_steps)})  # fmt: skip
+        self.logger.log(self.iteration, values)
+        return values
+
+    @torch.no_grad()
+    def rollout(self) -> dict[str, float]:
+        env, policy, storage = self.env, self.policy, self.storage
+        dev = self.device
+        experts = policy.cfg.moe.num_experts + 1 if policy.is_moe else 1
+        usage = torch.zeros(experts, device=dev)
+        reward_sum = torch.zeros((), device=dev)
+        terms_sum = torch.zeros(len(REWARD_TERMS), device=dev)
+        mpjpe_sum = torch.zeros((), device=dev)
+        done_count = torch.zeros((), device=dev)
+        success_count = torch.zeros((), device=dev)
+        length_sum = torch.zeros((), device=dev)
+        return_sum = torch.zeros((), device=dev)
+        obs = self.obs
+        for _ in range(self.cfg.ppo.horizon):
+            storage.add_observation(obs, env.info["ref_speed"])
+            with self.ppo.autocast():
+                actions, log_prob, value, aux = policy.act(obs, generator=self.generator)
+            raw_value = policy.value_norm.denormalize(value)
+            obs, reward, terminated, truncated, info = env.step(actions)
+            storage.add_transition(actions, log_prob, raw_value, reward, terminated, truncated)
+            reward_sum += reward.sum()
+            terms_sum += info["reward_terms"].sum(0)
+            mpjpe_sum += info["mpjpe_g"].sum()
+            if policy.is_moe:
+                usage += torch.bincount(aux["active_experts"].long(), minlength=experts).float()
+            done = terminated | truncated
+            self.episode_return += reward
+            done_f = done.float()
+            done_count += done_f.sum()
+            success_count += (truncated & done).float().sum()
+            length_sum += (info["episode_length"].float() * done_f).sum()
+            return_sum += (self.episode_return * done_f).sum()
+            self.episode_return *= 1.0 - done_f
+        self.obs = obs
+        n = float(self.cfg.ppo.horizon * self.cfg.env.num_envs)
+        episodes = max(float(done_count), 1.0)
+        values = {
+            "train/reward": float(reward_sum) / n,
+            "tracking/mpjpe_g_mm": 1000 * float(mpjpe_sum) / n,
+            "episode/count": float(done_count),
+            "episode/length": float(length_sum) / episodes,
+            "episode/success": float(success_count) / episodes,
+            "episode/return": float(return_sum) / episodes,
+        }
+        for name, v in zip(REWARD_TERMS, (terms_sum / n).tolist(), strict=True):
+            values[f"reward/{name}"] = v
+        if policy.is_moe:
+            for k, share in enumerate((usage / n).tolist()):
+                values[f"moe/experts_{k}"] = share
+        return values
+
+    # ------------------------------------------------------------------ checkpoints
+    def save(self) -> Path:
+        payload = {
+            "config": to_dict(self.cfg),
+            "policy": self.policy.state_dict(),
+            "ppo": self.ppo.state_dict(),
+            "iteration": self.iteration,
+            "env_steps": self.env_steps,
+            "rng": {"torch": torch.get_rng_state(), "generator": self.generator.get_state()},
+            "env": self.env.state_dict(),
+            "episode_return": self.episode_return.cpu(),
+            "obs_shapes": {k: list(v) for k, v in self.env.observation_shapes.items()},
+            "action_dim": sk.NUM_DOFS,
+            "is_moe": self.policy.is_moe,
+            "motion_specs": self.motion_specs,
+            "motion_manifest": self.manifest,
+            "base_checkpoint": self.base_checkpoint_path,
+        }
+        ckpt_dir = self.out_dir / "checkpoints"
+        path = save_checkpoint(ckpt_dir / f"iter_{self.iteration:06d}.pt", payload)
+        save_checkpoint(ckpt_dir / "latest.pt", payload)
+        return path
+
+    def _restore(self, ckpt: dict) -> None:
+        where = ckpt.get("path", "checkpoint")
+        if [(m["name"], m["sha256_16"]) for m in ckpt.get("motion_manifest", [])] != \
+                [(m["name"], m["sha256_16"]) for m in self.manifest]:  # fmt: skip
+            raise CheckpointError(where, "was trained on other motions than the ones given now (the motion "
+                                         "manifests differ); resume with the same --motions")  # fmt: skip
+        from farm_warp.policy.moe import load_strict
+
+        load_strict(self.policy, ckpt["policy"], "the checkpoint's policy")
+        if self.cfg.uses_moe and self.cfg.policy.moe.freezes_base:
+            self.policy.freeze_base()
+        self.ppo.load_state_dict(ckpt["ppo"])
+        self.iteration = int(ckpt["iteration"])
+        self.env_steps = int(ckpt["env_steps"])
+        torch.set_rng_state(ckpt["rng"]["torch"])
+        self.generator.set_state(ckpt["rng"]["generator"])
+        self.env.load_state_dict(ckpt["env"])
+        self.episode_return.copy_(ckpt["episode_return"].to(self.device))
+        self.base_checkpoint_path = ckpt.get("base_checkpoint")
+
+    def _load_base(self, base: dict, shapes: dict) -> None:
+        where = base.get("path", "base checkpoint")
+        if base.get("is_moe"):
+            raise CheckpointError(where, "is a MoE (farm) checkpoint; --base-checkpoint needs a --stage base one")
+        base_shapes = {k: tuple(v) for k, v in base["obs_shapes"].items()}
+        if base_shapes != shapes:
+            raise CheckpointError(where, f"observation shapes {base_shapes} differ from this env's {shapes}")
+        try:
+            self.policy.load_base(base["policy"])
+        except ValueError as e:
+            raise CheckpointError(where, f"{e} (was it trained with another --preset?)") from None
+        self.base_checkpoint_path = where
+
+    def _sync(self) -> None:
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)

@@ -1,0 +1,138 @@
+"""FC tracker and FARM's residual MoE: equivalence at init, DEA, SAR labels, freezing, strict loading."""
+
+import pytest
+import torch
+
+from farm_warp.policy import POLICY_PRESETS, ActorCritic, BaseWeightsError, dea_assignment, speed_labels
+from farm_warp.policy.moe import top1_assignment, top2_assignment
+from farm_warp.ppo import PPO, PPOConfig, RolloutStorage
+
+SHAPES = {"self": (358,), "targets": (15, 433), "terrain": (256,)}
+
+
+def _obs(n, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return {k: torch.randn(n, *v, generator=g) for k, v in SHAPES.items()}
+
+
+def _pair(preset="small", variant="res_moe"):
+    torch.manual_seed(0)
+    cfg = POLICY_PRESETS[preset]()
+    cfg.moe.variant = variant
+    base = ActorCritic(cfg, SHAPES, 69)
+    moe = ActorCritic(cfg, SHAPES, 69, moe=True)
+    moe.load_base(base.state_dict())
+    return base, moe
+
+
+@pytest.mark.parametrize("preset", ["small", "paper"])
+def test_zero_initialised_moe_returns_exactly_the_base_output(preset):
+    base, moe = _pair(preset)
+    moe.freeze_base()
+    obs = _obs(64)
+    a_base, lp_base, v_base, _ = base.act(obs, deterministic=True)
+    a_moe, lp_moe, v_moe, aux = moe.act(obs, deterministic=True)
+    assert (aux["active_experts"] > 0).any(), "the test needs samples that run experts"
+    assert torch.equal(a_base, a_moe) and torch.equal(v_base, v_moe) and torch.equal(lp_base, lp_moe)
+    # and the experts start as copies of the base transformer
+    for expert in moe.actor.experts:
+        for (k, p), q in zip(expert.transformer.state_dict().items(), moe.actor.base.transformer.state_dict().values()):
+            assert torch.equal(p, q), k
+
+
+def test_dynamic_expert_assignment_masks_and_weights():
+    p = torch.tensor([[0.5, 0.3, 0.2], [0.1, 0.6, 0.3], [0.2, 0.2, 0.6]])
+    active, w = dea_assignment(p)
+    assert active.tolist() == [[False, False], [True, False], [True, True]]
+    torch.testing.assert_close(w, torch.tensor([[0.5, 0.2], [0.9, 0.3], [0.8, 0.6]]))
+    active, w = top1_assignment(p)
+    assert active.tolist() == [[False, False], [True, False], [False, True]]
+    torch.testing.assert_close(w, p[:, 1:])
+    active, _ = top2_assignment(torch.tensor([[0.1, 0.2, 0.7]]))
+    assert active.tolist() == [[True, True]]
+
+
+def test_experts_no_sample_needs_are_not_computed():
+    _, moe = _pair()
+    calls = []
+    for i, expert in enumerate(moe.actor.experts):
+        expert.register_forward_hook(lambda m, inp, out, i=i: calls.append((i, inp[0].shape[0])))
+    router = moe.actor.router
+    last = router[-1]
+    with torch.no_grad():  # force the router to pick k = 0 (base only) everywhere
+        last.weight.zero_()
+        last.bias.copy_(torch.tensor([5.0, 0.0, 0.0]))
+    moe.act(_obs(8), deterministic=True)
+    assert calls == []
+    with torch.no_grad():  # now k = 1 everywhere: expert 1 runs on all rows, expert 2 on none
+        last.bias.copy_(torch.tensor([0.0, 5.0, 0.0]))
+    moe.act(_obs(8), deterministic=True)
+    assert calls == [(0, 8)]
+
+
+def test_speed_labels_split_a_minibatch_into_tertiles():
+    speed = torch.tensor([0.5, 3.0, 1.0, 2.0, 0.1, 5.0])
+    assert speed_labels(speed, 3).tolist() == [0, 2, 1, 1, 0, 2]
+    assert speed_labels(torch.arange(7.0), 3).tolist() == [0, 0, 0, 1, 1, 2, 2]
+
+
+def _random_storage(policy, n=16, horizon=4, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    s = RolloutStorage(horizon, n, SHAPES, 69, torch.device("cpu"))
+    for _ in range(horizon):
+        obs = {k: torch.randn(n, *v, generator=g) for k, v in SHAPES.items()}
+        s.add_observation(obs, torch.rand(n, generator=g) * 3)
+        actions, logp, value, _ = policy.act(obs, generator=g)
+        s.add_transition(actions, logp, value, torch.rand(n, generator=g), torch.rand(n, generator=g) < 0.1,
+                         torch.zeros(n, dtype=torch.bool))  # fmt: skip
+    return s
+
+
+def test_frozen_parameters_get_no_gradient_and_do_not_change():
+    _, moe = _pair()
+    moe.freeze_base()
+    base = moe.actor.base
+    frozen = {k: v.clone() for k, v in list(base.tokenizer.state_dict().items()) + [
+        (f"t.{k}", v) for k, v in base.transformer.state_dict().items()]}  # fmt: skip
+    learn = {k: v.clone() for k, v in moe.actor.router.state_dict().items()}
+    head = {k: v.clone() for k, v in base.head.state_dict().items()}
+    proj = moe.actor.experts[0].proj.weight.clone()
+    ppo = PPO(moe, PPOConfig(epochs=2, minibatches=2, actor_lr=1e-3), torch.Generator().manual_seed(0), lambda_speed=1.0)
+    stats = ppo.update(_random_storage(moe), torch.zeros(16))
+    after = dict(list(base.tokenizer.state_dict().items()) + [(f"t.{k}", v) for k, v in base.transformer.state_dict().items()])
+    for k, v in frozen.items():
+        assert torch.equal(v, after[k]), f"frozen {k} changed"
+    for p in list(base.tokenizer.parameters()) + list(base.transformer.parameters()):
+        assert p.grad is None and not p.requires_grad
+    assert any(not torch.equal(v, moe.actor.router.state_dict()[k]) for k, v in learn.items())
+    assert any(not torch.equal(v, base.head.state_dict()[k]) for k, v in head.items())
+    assert not torch.equal(proj, moe.actor.experts[0].proj.weight)
+    assert stats.router_loss > 0 and 0 <= stats.router_accuracy <= 1
+
+
+def test_full_moe_trains_the_base_too():
+    _, moe = _pair(variant="full_moe")
+    before = moe.actor.base.transformer.layers[0].qkv.weight.clone()
+    ppo = PPO(moe, PPOConfig(epochs=1, minibatches=1, actor_lr=1e-3), torch.Generator().manual_seed(0), 1.0)
+    ppo.update(_random_storage(moe), torch.zeros(16))
+    assert not torch.equal(before, moe.actor.base.transformer.layers[0].qkv.weight)
+
+
+def test_strict_loading_names_what_does_not_match():
+    small = ActorCritic(POLICY_PRESETS["small"](), SHAPES, 69)
+    paper_moe = ActorCritic(POLICY_PRESETS["paper"](), SHAPES, 69, moe=True)
+    with pytest.raises(BaseWeightsError, match="shape mismatches"):
+        paper_moe.load_base(small.state_dict())
+    small_moe = ActorCritic(POLICY_PRESETS["small"](), SHAPES, 69, moe=True)
+    state = small.state_dict()
+    missing = dict(state)
+    del missing["actor.head.0.weight"]
+    with pytest.raises(BaseWeightsError, match=r"missing keys \['actor.base.head.0.weight'\]"):
+        small_moe.load_base(missing)
+    extra = {**state, "actor.extra.weight": torch.zeros(3)}
+    with pytest.raises(BaseWeightsError, match="unexpected keys"):
+        small_moe.load_base(extra)
+    # a MoE checkpoint is not a base checkpoint
+    with pytest.raises(BaseWeightsError, match="unexpected keys"):
+        small_moe.load_base(small_moe.state_dict())
+    small_moe.load_base(state)  # the right one loads
