@@ -192,6 +192,15 @@ class TrackingEnv:
         self._score(self._measure_params)
         return self.reward, self.terminated, self.truncated, self.info
 
+    def step_reference(self):
+        """A step without physics: motion time advances and every env's state is set exactly on
+        its reference (an oracle for checking metrics and datasets). Returns what ``step`` does."""
+        n, dev = self.num_envs, self.device
+        wp.launch(ep.advance_time, dim=n, inputs=[self._speed, self.dt], outputs=[self._time, self._step], device=dev)
+        self.set_state_to_reference()
+        self._score(self._measure_params)
+        return self.obs, self.reward, self.terminated, self.truncated, self.info
+
     def set_state_to_reference(self) -> None:
         """Put every env's simulated state exactly on its reference at the current time (and refresh obs)."""
         mask = wp.to_torch(self._reset_mask)

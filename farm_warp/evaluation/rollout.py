@@ -14,6 +14,7 @@ import numpy as np
 import torch
 
 from farm_warp.env import EnvConfig, TrackingEnv
+from farm_warp.evaluation.metrics import acceleration_error, velocity_error
 from farm_warp.motion.library import MotionLibrary
 from farm_warp.motion.stats import frame_joint_speed
 from farm_warp.policy.actor_critic import ActorCritic
@@ -22,6 +23,10 @@ from farm_warp.utils.progress import progress_bar
 FAIL_MPJPE = 0.5  # m
 FALL_PELVIS = 0.3  # m: the pelvis this low while the reference pelvis is above REF_UPRIGHT counts as a fall
 REF_UPRIGHT = 0.6
+
+
+class ObservationMismatch(ValueError):
+    pass
 
 
 @dataclass
@@ -41,10 +46,13 @@ class ClipResult:
     trace: dict[str, np.ndarray] = field(default_factory=dict)  # per-frame series of recorded clips
 
 
-def evaluate_clips(policy: ActorCritic, motions: MotionLibrary, device: str, speed: float = 1.0,
+def evaluate_clips(policy: ActorCritic | None, motions: MotionLibrary, device: str, speed: float = 1.0,
                    max_envs: int = 1024, record: set[str] | None = None, progress: bool = True,
                    env_config: EnvConfig | None = None) -> list[ClipResult]:  # fmt: skip
     """Run ``policy`` deterministically on every clip of ``motions`` at playback ``speed``.
+
+    ``policy=None`` replays the reference itself (the simulated state is set onto it each
+    frame, no physics): every clip should then succeed with zero error.
 
     ``record``: clip names whose per-frame series (MPJPE, active experts, simulated and
     reference body positions) are kept in ``ClipResult.trace`` for plots and USD export."""
@@ -59,7 +67,11 @@ def evaluate_clips(policy: ActorCritic, motions: MotionLibrary, device: str, spe
         reset_height_offset=0.0, max_episode_steps=10**9,
     )  # fmt: skip
     env = TrackingEnv(cfg, motions, device)
-    policy.eval()
+    if policy is not None:
+        if env.observation_shapes != policy.obs_shapes:
+            raise ObservationMismatch(f"the policy expects observations {policy.obs_shapes}, the env produces "
+                                      f"{env.observation_shapes}")  # fmt: skip
+        policy.eval()
     results: list[ClipResult] = []
     chunks = [list(range(s, min(s + n_envs, n_clips))) for s in range(0, n_clips, n_envs)]
     bar = progress_bar(total=n_clips, desc=f"evaluating at {speed:g}x", unit="clip", disable=not progress)
@@ -70,7 +82,7 @@ def evaluate_clips(policy: ActorCritic, motions: MotionLibrary, device: str, spe
     return results
 
 
-def _run_chunk(env: TrackingEnv, policy: ActorCritic, motions: MotionLibrary, chunk: list[int], speed: float,
+def _run_chunk(env: TrackingEnv, policy: ActorCritic | None, motions: MotionLibrary, chunk: list[int], speed: float,
                record: set[str]) -> list[ClipResult]:  # fmt: skip
     n = env.num_envs
     dev = env.torch_device
@@ -79,7 +91,7 @@ def _run_chunk(env: TrackingEnv, policy: ActorCritic, motions: MotionLibrary, ch
     steps = torch.floor(durations / (env.dt * speed) + 1e-4).long()  # frames after the first
     total = int(steps.max())
     obs = env.reset(clips=clips, times=torch.zeros(n, device=dev), speeds=torch.full((n,), speed, device=dev))
-    experts = policy.cfg.moe.num_experts + 1 if policy.is_moe else 0
+    experts = policy.cfg.moe.num_experts + 1 if policy is not None and policy.is_moe else 0
     acc = {k: torch.zeros(n, device=dev) for k in ("g", "l", "vel", "acc", "max", "n_vel", "n_acc")}
     fell = torch.zeros(n, dtype=torch.bool, device=dev)
     usage = torch.zeros(n, max(experts, 1), device=dev)
@@ -90,21 +102,23 @@ def _run_chunk(env: TrackingEnv, policy: ActorCritic, motions: MotionLibrary, ch
                   "sim_quat": [env.art.body_quat[i].cpu().clone()], "ref_quat": [env.now.torch["quat"][i, 0].cpu()]}
               for i in want}  # fmt: skip
     for t in range(1, total + 1):
-        actions, _, _, aux = policy.act(obs, deterministic=True)
-        obs, _, _, _, info = env.step(actions)
+        if policy is None:
+            obs, _, _, _, info = env.step_reference()
+            aux = {}
+        else:
+            actions, _, _, aux = policy.act(obs, deterministic=True)
+            obs, _, _, _, info = env.step(actions)
         live = (steps >= t).float()
         sim, ref = env.art.body_pos.clone(), env.now.torch["pos"][:, 0].clone()
         acc["g"] += info["mpjpe_g"] * live
         acc["l"] += info["mpjpe_l"] * live
         acc["max"] = torch.maximum(acc["max"], info["mpjpe_g"] * live)
         fell |= (live > 0) & (sim[:, 0, 2] < FALL_PELVIS) & (ref[:, 0, 2] > REF_UPRIGHT)
-        d_sim, d_ref = sim - sim_hist[-1], ref - ref_hist[-1]
-        acc["vel"] += (d_sim - d_ref).norm(dim=-1).mean(-1) * live
+        acc["vel"] += velocity_error(torch.stack([sim_hist[-1], sim]), torch.stack([ref_hist[-1], ref]))[0] * live
         acc["n_vel"] += live
         if len(sim_hist) >= 2:
-            a_sim = d_sim - (sim_hist[-1] - sim_hist[-2])
-            a_ref = d_ref - (ref_hist[-1] - ref_hist[-2])
-            acc["acc"] += (a_sim - a_ref).norm(dim=-1).mean(-1) * live
+            window = (torch.stack([*sim_hist, sim]), torch.stack([*ref_hist, ref]))
+            acc["acc"] += acceleration_error(*window)[0] * live
             acc["n_acc"] += live
         sim_hist = [sim_hist[-1], sim]
         ref_hist = [ref_hist[-1], ref]

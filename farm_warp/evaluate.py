@@ -1,0 +1,171 @@
+"""Evaluate motion trackers the way the FARM paper reports them.
+
+  python -m farm_warp.evaluate --checkpoint runs/farm --motions amass_test.npz asap.npz --out eval/
+  python -m farm_warp.evaluate --checkpoint runs/base --checkpoint runs/farm --motions hard.npz --speed 1.25
+  python -m farm_warp.evaluate --checkpoint runs/farm --motions embedded --plot-clips cartwheel --export-usd eval/usd
+
+Every clip is played once from its first frame, one env per clip, with deterministic
+actions, on flat ground, at --speed. A clip fails if its global MPJPE exceeds 0.5 m at
+any frame or the humanoid falls. Each motion argument is one dataset. Writes, under --out:
+  table.md        Success / MPJPE_g / MPJPE_l per dataset and in total, one row per checkpoint
+  compare.md      (two checkpoints) every metric of the second relative to the first, and
+                  the relative reduction of the failure rate
+  clips_<run>.csv per-clip results; summary.json everything above as numbers
+  plots/          expert usage per dataset, MPJPE_g over time for --plot-clips, speed survival
+With --export-usd DIR, an animated .usda per --plot-clips clip (simulated humanoid coloured by
+its active experts, reference as a ghost).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from farm_warp.motion.clip import MotionFileError
+from farm_warp.training.checkpoint import CheckpointError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m farm_warp.evaluate", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p.add_argument("--checkpoint", action="append", required=True, metavar="CKPT",
+                   help="checkpoint file or run directory; give two to compare them")
+    p.add_argument("--motions", nargs="+", metavar="SPEC",
+                   help="datasets: library .npz, folder/file of AMASS .npz, or 'embedded' (default: embedded)")
+    p.add_argument("--speed", type=float, default=1.0, help="playback speed (default 1.0)")
+    p.add_argument("--out", default="eval", help="output directory (default: eval)")
+    p.add_argument("--device", help="cpu, cuda or cuda:N (default: cuda if present, else cpu)")
+    p.add_argument("--max-envs", type=int, default=1024, help="clips evaluated in parallel (default 1024)")
+    p.add_argument("--plot-clips", nargs="*", default=None, metavar="CLIP",
+                   help="clips to plot over time (default: the first clip of each dataset)")
+    p.add_argument("--export-usd", metavar="DIR", help="write animated USD stages of the --plot-clips clips here")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    return p
+
+
+def _labels(paths: list[str]) -> list[str]:
+    labels = []
+    for p in paths:
+        path = Path(p)
+        name = path.name if path.is_dir() else (path.parent.parent.name if path.parent.name == "checkpoints" else path.stem)
+        labels.append(name if name not in labels else f"{name}_{len(labels)}")
+    return labels
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from farm_warp import quiet_warp
+
+    quiet_warp()
+    try:
+        return run(args)
+    except (MotionFileError, CheckpointError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from farm_warp import skeleton as sk
+    from farm_warp.articulation.humanoid import resolve_device
+    from farm_warp.evaluation import plots, report
+    from farm_warp.evaluation.rollout import ObservationMismatch, evaluate_clips
+    from farm_warp.motion.library import MotionLibrary
+    from farm_warp.motion.sources import load_spec
+    from farm_warp.motion.stats import frame_joint_speed, plot_speed_survival
+    from farm_warp.training.checkpoint import checkpoint_config, load_checkpoint, policy_from_checkpoint
+    from farm_warp.utils.io import write_text_atomic
+
+    if len(args.checkpoint) > 2:
+        raise ValueError("give one checkpoint, or two to compare")
+    if not (math.isfinite(args.speed) and args.speed > 0):
+        raise ValueError(f"--speed must be positive, got {args.speed}")
+    device = str(resolve_device(args.device))
+    progress = not args.quiet
+    # Everything is read and checked before anything is evaluated or written.
+    ckpts = [load_checkpoint(c) for c in args.checkpoint]
+    specs = args.motions or ["embedded"]
+    libraries = []
+    for spec in specs:
+        lib = load_spec(spec, device=device, progress=progress)
+        label = "embedded" if spec == "embedded" else Path(spec).stem
+        for c in lib.clips:
+            c.dataset = label
+        libraries.append(lib)
+    motions = libraries[0] if len(libraries) == 1 else MotionLibrary.concat(libraries, device=device)
+    plot_clips = args.plot_clips
+    if plot_clips is None:
+        plot_clips = list(dict.fromkeys(next(c.name for c in motions.clips if c.dataset == d) for d in motions.datasets))
+    unknown = [c for c in plot_clips if c not in motions.names]
+    if unknown:
+        raise ValueError(f"--plot-clips: not in the motions: {unknown}")
+    labels = _labels(args.checkpoint)
+    results, summaries = {}, {}
+    policies = []
+    for ckpt in ckpts:  # every checkpoint is checked before the (long) evaluation starts
+        if ckpt.get("action_dim", sk.NUM_DOFS) != sk.NUM_DOFS:
+            raise CheckpointError(ckpt["path"], f"controls {ckpt['action_dim']} joints, this humanoid has {sk.NUM_DOFS}")
+        policies.append((checkpoint_config(ckpt), policy_from_checkpoint(ckpt, device)))
+    for label, ckpt, (cfg, policy) in zip(labels, ckpts, policies, strict=True):
+        try:
+            out = evaluate_clips(policy, motions, device, speed=args.speed, max_envs=args.max_envs,
+                                 record=set(plot_clips), progress=progress, env_config=cfg.env)  # fmt: skip
+        except ObservationMismatch as e:
+            raise CheckpointError(ckpt["path"], str(e)) from None
+        results[label], summaries[label] = out, report.summarize(out)
+
+    out_dir = Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    table = report.markdown_table(summaries, args.speed)
+    write_text_atomic(out_dir / "table.md", table)
+    print(table)
+    summary = {"speed": args.speed, "checkpoints": dict(zip(labels, args.checkpoint, strict=True)),
+               "datasets": {d: specs[i] for i, d in enumerate(motions.datasets)}, "results": summaries}  # fmt: skip
+    if len(labels) == 2:
+        text = report.comparison_table(labels[1], labels[0], summaries[labels[1]], summaries[labels[0]])
+        write_text_atomic(out_dir / "compare.md", text)
+        summary["comparison"] = {"new": labels[1], "old": labels[0],
+                                 "relative": report.comparison(summaries[labels[1]], summaries[labels[0]])}  # fmt: skip
+        print(text)
+    for label, out in results.items():
+        report.write_clip_csv(out, out_dir / f"clips_{label}.csv")
+    write_text_atomic(out_dir / "summary.json", json.dumps(summary, indent=2, default=_json_default) + "\n")
+    plot_dir = out_dir / "plots"
+    for label, out in results.items():
+        plots.expert_usage_pies(summaries[label], plot_dir / f"experts_{label}.png", title=f"{label}: active experts")
+        for r in out:
+            if r.trace:
+                plots.mpjpe_timeline(r, plot_dir / f"mpjpe_{label}_{_safe(r.name)}.png", args.speed)
+    speeds = {d: np.concatenate([frame_joint_speed(motions, i) * args.speed for i, c in enumerate(motions.clips)
+                                 if c.dataset == d]) for d in motions.datasets}  # fmt: skip
+    plot_speed_survival(speeds, plot_dir / "speed_survival.png", title=f"Motion dynamics at {args.speed:g}x")
+    if args.export_usd:
+        from farm_warp.evaluation.usd_export import export_clip
+
+        for label, out in results.items():
+            for r in out:
+                if r.trace:
+                    path = export_clip(r, Path(args.export_usd) / f"{label}_{_safe(r.name)}.usda")
+                    print(f"wrote {path}")
+    print(f"wrote {out_dir}/table.md, summary.json, clips_*.csv and plots/")
+    return 0
+
+
+def _safe(name: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)
+
+
+def _json_default(x):
+    import numpy as np
+
+    if isinstance(x, np.generic):
+        return x.item()
+    raise TypeError(type(x).__name__)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

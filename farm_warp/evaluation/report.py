@@ -1,0 +1,117 @@
+"""Per-dataset summaries, FARM-style markdown tables, comparisons, per-clip CSVs.
+
+Success is the share of clips tracked to the end (global MPJPE never above 0.5 m, no
+fall). MPJPE_g, MPJPE_l, velocity and acceleration errors are means over the successful
+clips, as in PHC and FARM (a failed clip's error after losing track says little); the
+JSON summary also has them over all clips ("*_all").
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from farm_warp.evaluation.metrics import relative_change
+from farm_warp.evaluation.rollout import ClipResult
+from farm_warp.utils.io import atomic_path
+
+METRICS = ("mpjpe_g", "mpjpe_l", "vel_error", "acc_error")
+TOTAL = "Total"
+
+
+def _mean(values: list[float]) -> float:
+    return float(np.mean(values)) if values else float("nan")
+
+
+def summarize_group(results: list[ClipResult]) -> dict:
+    ok = [r for r in results if r.success]
+    out = {"clips": len(results), "success_rate": 100.0 * len(ok) / max(len(results), 1),
+           "failures": len(results) - len(ok),
+           "mean_joint_speed": _mean([r.mean_joint_speed for r in results])}  # fmt: skip
+    for m in METRICS:
+        out[m] = _mean([getattr(r, m) for r in ok])
+        out[f"{m}_all"] = _mean([getattr(r, m) for r in results])
+    shares = [(r.expert_share, r.frames) for r in results if r.expert_share is not None]
+    if shares:
+        frames = np.array([f for _, f in shares], dtype=float)
+        matrix = np.array([s for s, _ in shares])
+        out["expert_share"] = (matrix * frames[:, None]).sum(0) / max(frames.sum(), 1.0)
+        out["expert_share"] = [float(x) for x in out["expert_share"]]
+    return out
+
+
+def summarize(results: list[ClipResult]) -> dict[str, dict]:
+    """{dataset: summary, ..., "Total": summary over every clip}."""
+    datasets = list(dict.fromkeys(r.dataset for r in results))
+    out = {d: summarize_group([r for r in results if r.dataset == d]) for d in datasets}
+    out[TOTAL] = summarize_group(results)
+    return out
+
+
+def _fmt(x: float, digits: int = 1) -> str:
+    return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
+
+
+def markdown_table(summaries: dict[str, dict[str, dict]], speed: float) -> str:
+    """Rows: checkpoints; column groups: datasets then Total; Success (%), MPJPE_g, MPJPE_l (mm)."""
+    labels = list(summaries)
+    groups = [g for g in next(iter(summaries.values())) if g != TOTAL] + [TOTAL]
+    head = "| Method | " + " | ".join(f"{g} Succ ↑ | {g} MPJPE_g ↓ | {g} MPJPE_l ↓" for g in groups) + " |"
+    sep = "|---|" + "---:|" * (3 * len(groups))
+    rows = [f"Evaluation at {speed:g}x playback; MPJPE in mm over successful clips.", "", head, sep]
+    for label in labels:
+        s = summaries[label]
+        cells = []
+        for g in groups:
+            v = s[g]
+            cells += [_fmt(v["success_rate"]), _fmt(v["mpjpe_g"]), _fmt(v["mpjpe_l"])]
+        rows.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(rows) + "\n"
+
+
+def comparison(new: dict[str, dict], old: dict[str, dict]) -> dict[str, dict]:
+    """Relative change of every metric of ``new`` against ``old`` per dataset, and the relative
+    reduction of the failure rate ((fail_old - fail_new) / fail_old)."""
+    out = {}
+    for group in new:
+        if group not in old:
+            continue
+        a, b = new[group], old[group]
+        row = {m: relative_change(a[m], b[m]) for m in ("success_rate", *METRICS)}
+        fail_new, fail_old = 100.0 - a["success_rate"], 100.0 - b["success_rate"]
+        row["failure_rate_reduction"] = (fail_old - fail_new) / fail_old if fail_old > 0 else float("nan")
+        out[group] = row
+    return out
+
+
+def comparison_table(new_label: str, old_label: str, new: dict, old: dict) -> str:
+    rel = comparison(new, old)
+    lines = [f"{new_label} vs {old_label}: value (relative change)", "",
+             "| Dataset | Succ ↑ | MPJPE_g ↓ | MPJPE_l ↓ | Vel err ↓ | Acc err ↓ | Failure-rate reduction |",
+             "|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+
+    def cell(group, m):
+        r = rel[group][m]
+        return f"{_fmt(new[group][m])} ({'n/a' if math.isnan(r) else f'{100 * r:+.1f}%'})"
+
+    for group in rel:
+        reduction = rel[group]["failure_rate_reduction"]
+        lines.append(f"| {group} | " + " | ".join(cell(group, m) for m in ("success_rate", *METRICS))
+                     + f" | {'-' if math.isnan(reduction) else f'{100 * reduction:.1f}%'} |")  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def write_clip_csv(results: list[ClipResult], path: Path) -> None:
+    fields = ["clip", "dataset", "frames", "success", "fell", "max_mpjpe_g_m", "mpjpe_g_mm", "mpjpe_l_mm",
+              "vel_error_mm_per_frame", "acc_error_mm_per_frame2", "mean_joint_speed_m_s", "expert_share"]  # fmt: skip
+    with atomic_path(path, suffix=".csv") as tmp, open(tmp, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(fields)
+        for r in results:
+            share = "" if r.expert_share is None else " ".join(f"{x:.4f}" for x in r.expert_share)
+            w.writerow([r.name, r.dataset, r.frames, int(r.success), int(r.fell), f"{r.max_mpjpe_g:.4f}",
+                        f"{r.mpjpe_g:.2f}", f"{r.mpjpe_l:.2f}", f"{r.vel_error:.3f}", f"{r.acc_error:.3f}",
+                        f"{r.mean_joint_speed:.4f}", share])  # fmt: skip

@@ -1,0 +1,148 @@
+"""Evaluation: metric functions by hand, a perfectly tracked clip, comparisons, USD, the CLI's errors."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from farm_warp import evaluate as eval_cli
+from farm_warp.evaluation import metrics, report
+from farm_warp.evaluation.rollout import ClipResult, evaluate_clips
+from farm_warp.evaluation.usd_export import export_clip
+from farm_warp.training.config import make_config
+from farm_warp.training.runner import Trainer
+
+
+def _trajectory(t=6, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return torch.randn(t, 24, 3, generator=g)
+
+
+def test_metrics_of_known_offsets():
+    ref = _trajectory()
+    shifted = ref + torch.tensor([0.1, 0.0, 0.0])  # a constant offset of every body
+    torch.testing.assert_close(metrics.mpjpe_global(shifted, ref), torch.full((6,), 0.1))
+    torch.testing.assert_close(metrics.mpjpe_local(shifted, ref), torch.zeros(6), atol=1e-6, rtol=0)
+    torch.testing.assert_close(metrics.velocity_error(shifted, ref), torch.zeros(5), atol=1e-6, rtol=0)
+    # only the non-root bodies offset: local error 0.1 * 23/24, global the same
+    local = ref.clone()
+    local[:, 1:] += torch.tensor([0.0, 0.3, 0.4])
+    torch.testing.assert_close(metrics.mpjpe_local(local, ref), torch.full((6,), 0.5 * 23 / 24))
+    # an offset growing by 2 cm per frame: velocity error 0.02 m/frame, no acceleration error
+    t = torch.arange(6.0)[:, None, None]
+    drift = ref + t * torch.tensor([0.0, 0.0, 0.02])
+    torch.testing.assert_close(metrics.velocity_error(drift, ref), torch.full((5,), 0.02))
+    torch.testing.assert_close(metrics.acceleration_error(drift, ref), torch.zeros(4), atol=1e-6, rtol=0)
+    # a quadratic offset 0.5 a t^2: acceleration error a
+    accel = ref + 0.5 * t**2 * torch.tensor([0.03, 0.0, 0.04])
+    torch.testing.assert_close(metrics.acceleration_error(accel, ref), torch.full((4,), 0.05))
+    assert metrics.relative_change(90.0, 100.0) == pytest.approx(-0.1)
+
+
+def test_a_perfectly_tracked_clip_succeeds_with_zero_error(embedded_library):
+    motions = embedded_library.select(["walk", "cartwheel", "backflip"])
+    results = evaluate_clips(None, motions, "cpu", speed=1.0, record={"cartwheel"}, progress=False)
+    for r in results:
+        assert r.success and not r.fell
+        assert r.mpjpe_g < 0.01 and r.mpjpe_l < 0.01 and r.max_mpjpe_g < 1e-5
+        assert r.vel_error < 0.01 and r.acc_error < 0.01
+        assert r.frames == round(motions.clips[motions.names.index(r.name)].duration * 30)
+    trace = next(r for r in results if r.name == "cartwheel").trace
+    assert trace["sim_pos"].shape == (results[1].frames + 1, 24, 3)
+
+
+def _result(name, dataset, success, g, l, share=None):
+    return ClipResult(name, dataset, 30, success, False, 0.1 if success else 0.9, g, l, 1.0, 2.0, 1.0, share)
+
+
+def test_summaries_and_relative_changes():
+    old = report.summarize([_result("a", "d1", True, 40.0, 30.0), _result("b", "d1", False, 900, 800),
+                            _result("c", "d2", True, 50.0, 20.0), _result("d", "d2", False, 900, 800)])  # fmt: skip
+    new = report.summarize([_result("a", "d1", True, 36.0, 33.0), _result("b", "d1", True, 44.0, 33.0),
+                            _result("c", "d2", True, 45.0, 18.0), _result("d", "d2", False, 900, 800)])  # fmt: skip
+    assert old["d1"]["success_rate"] == 50.0 and old["Total"]["success_rate"] == 50.0
+    assert old["d1"]["mpjpe_g"] == 40.0 and old["d1"]["mpjpe_g_all"] == 470.0  # successful clips only, and all
+    rel = report.comparison(new, old)
+    assert rel["d1"]["success_rate"] == pytest.approx(1.0)  # 50% -> 100%
+    assert rel["d1"]["mpjpe_g"] == pytest.approx((40.0 - 40.0) / 40.0)
+    assert rel["d2"]["mpjpe_g"] == pytest.approx(-0.1)
+    assert rel["d1"]["failure_rate_reduction"] == pytest.approx(1.0)
+    assert rel["Total"]["failure_rate_reduction"] == pytest.approx((50 - 25) / 50)
+    table = report.comparison_table("new", "old", new, old)
+    assert "45.0 (-10.0%)" in table and "50.0%" in table
+    md = report.markdown_table({"old": old, "new": new}, speed=1.25)
+    assert md.splitlines()[2].startswith("| Method | d1 Succ") and "| new | 100.0 | 40.0 | 33.0 |" in md
+
+
+def test_usd_stage_has_the_prims_the_time_range_and_moving_transforms(embedded_library, tmp_path):
+    from pxr import Usd, UsdGeom
+
+    motions = embedded_library.select(["cartwheel"])
+    (result,) = evaluate_clips(None, motions, "cpu", record={"cartwheel"}, progress=False)
+    path = export_clip(result, tmp_path / "cartwheel.usda")
+    stage = Usd.Stage.Open(str(path))
+    assert UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z and UsdGeom.GetStageMetersPerUnit(stage) == 1.0
+    assert stage.GetTimeCodesPerSecond() == 30
+    assert stage.GetStartTimeCode() == 0 and stage.GetEndTimeCode() == result.frames
+    for root in ("/World/Simulated", "/World/Reference"):
+        for body in ("Pelvis", "L_Hand", "R_Toe"):
+            assert stage.GetPrimAtPath(f"{root}/{body}").IsValid()
+    assert stage.GetPrimAtPath("/World/Simulated/L_Hip/capsule/geom").IsA(UsdGeom.Capsule)
+    hand = UsdGeom.Xformable(stage.GetPrimAtPath("/World/Simulated/L_Hand"))
+    a = np.array(hand.ComputeLocalToWorldTransform(0).ExtractTranslation())
+    b = np.array(hand.ComputeLocalToWorldTransform(result.frames // 2).ExtractTranslation())
+    assert np.linalg.norm(a - b) > 0.2, "a cartwheel moves the hands"
+    ghost = UsdGeom.Gprim(stage.GetPrimAtPath("/World/Reference/Pelvis/box"))
+    assert ghost.GetDisplayOpacityAttr().Get()[0] == pytest.approx(0.3)
+
+
+@pytest.fixture(scope="module")
+def tiny_checkpoint(embedded_library, tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    cfg = make_config("base", "small", num_envs=2, iterations=1)
+    cfg.ppo.horizon = 4
+    Trainer(cfg, embedded_library.select(["walk"]), "cpu", out, progress=False).train()
+    return out
+
+
+def test_evaluate_cli_writes_tables_plots_and_usd(tiny_checkpoint, tmp_path, capsys):
+    out = tmp_path / "eval"
+    code = eval_cli.main(["--checkpoint", str(tiny_checkpoint), "--checkpoint", str(tiny_checkpoint),
+                          "--motions", "embedded", "--out", str(out), "--plot-clips", "walk",
+                          "--export-usd", str(tmp_path / "usd"), "--quiet", "--speed", "1.25"])  # fmt: skip
+    assert code == 0
+    name = tiny_checkpoint.name
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["speed"] == 1.25 and set(summary["results"]) == {name, f"{name}_1"}
+    assert summary["results"][name]["Total"]["clips"] == 15
+    assert (out / "table.md").exists() and (out / "compare.md").exists()
+    assert len((out / f"clips_{name}.csv").read_text().splitlines()) == 16
+    assert (out / "plots" / "speed_survival.png").exists() and (out / "plots" / f"mpjpe_{name}_walk.png").exists()
+    assert (tmp_path / "usd" / f"{name}_walk.usda").exists()
+    # same policy twice: no change anywhere
+    rel = summary["comparison"]["relative"]["Total"]
+    assert all(v == 0 or math.isnan(v) for v in rel.values())
+
+
+def test_evaluate_cli_bad_input_names_it_and_overwrites_nothing(tiny_checkpoint, tmp_path, capsys):
+    out = tmp_path / "eval"
+    out.mkdir()
+    (out / "table.md").write_text("previous results")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert eval_cli.main(["--checkpoint", str(tiny_checkpoint), "--motions", str(empty), "--out", str(out),
+                          "--quiet"]) == 2  # fmt: skip
+    assert "no .npz motion files" in capsys.readouterr().err
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a checkpoint")
+    assert eval_cli.main(["--checkpoint", str(junk), "--out", str(out), "--quiet"]) == 2
+    assert "junk.pt: cannot be read" in capsys.readouterr().err
+    ckpt = torch.load(tiny_checkpoint / "checkpoints" / "latest.pt", weights_only=True)
+    ckpt["obs_shapes"]["targets"] = [10, 433]  # trained with another number of target frames
+    bad = tmp_path / "mismatch.pt"
+    torch.save(ckpt, bad)
+    assert eval_cli.main(["--checkpoint", str(bad), "--out", str(out), "--quiet"]) == 2
+    assert "mismatch.pt" in capsys.readouterr().err
+    assert (out / "table.md").read_text() == "previous results"
