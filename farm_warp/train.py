@@ -12,6 +12,9 @@ The FARM pipeline, in three commands:
         Fine-tunes the residual mixture of experts on the mined clips with each episode
         played at a random speed in [1.0, 1.5].
 
+Several GPUs: torchrun --nproc-per-node N -m farm_warp.train ... --out runs/x runs one process
+per GPU (--num-envs per process); gradients are averaged every update (NCCL; gloo on CPU).
+
 With no arguments it trains a base policy on the embedded DeepMimic clips with the preset
 that suits the machine (small on a CPU: a few minutes; paper on a GPU). Runs write
 progress.csv, TensorBoard logs (tensorboard --logdir runs) and checkpoints; --resume
@@ -21,6 +24,7 @@ continues a run exactly where its checkpoint left it.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -59,26 +63,42 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from farm_warp import quiet_warp
+    from farm_warp.training.distributed import init_from_env, shutdown
 
     quiet_warp()
     try:
-        return run(args)
-    except (MotionFileError, CheckpointError, ValueError) as e:
+        dist, device = init_from_env(args.device)
+    except (ValueError, RuntimeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    try:
+        return run(args, dist, device)
+    except (MotionFileError, CheckpointError, ValueError) as e:
+        prefix = f"rank {dist.rank}: " if dist.enabled else ""
+        print(f"error: {prefix}{e}", file=sys.stderr)
+        if dist.enabled:  # the other ranks wait in a collective: end the whole job (torchrun reports it)
+            sys.stderr.flush()
+            os._exit(2)
+        return 2
+    finally:
+        shutdown(dist)
 
 
-def run(args) -> int:
+def run(args, dist, device: str | None) -> int:
     from farm_warp.articulation.humanoid import resolve_device
     from farm_warp.motion.sources import load_motions
     from farm_warp.training.checkpoint import checkpoint_config, load_checkpoint
     from farm_warp.training.config import make_config
 
-    device = str(resolve_device(args.device))
+    device = str(resolve_device(device))
     out = Path(args.out or f"runs/{args.stage}-{time.strftime('%Y%m%d-%H%M%S')}")
-    progress = not args.quiet
+    if dist.enabled and args.out is None and args.resume is None:
+        raise ValueError("with torchrun, give --out (every rank must agree on the run directory)")
+    progress = not args.quiet and dist.is_main
 
     if args.stage == "mine":
+        if dist.enabled:
+            raise ValueError("--stage mine runs in one process: start it without torchrun")
         from farm_warp.training.mining import mine
 
         if not args.base_checkpoint:
@@ -121,13 +141,17 @@ def run(args) -> int:
         from farm_warp.training.mining import read_clip_list
 
         motions = motions.select(read_clip_list(args.clips))
-    print(f"{cfg.stage} training: preset {cfg.preset}, {cfg.env.num_envs} envs on {device}, {motions.num_clips} clips, "
-          f"{cfg.iterations} iterations -> {out}", file=sys.stderr)  # fmt: skip
+    if dist.is_main:
+        ranks = f" x {dist.world_size} processes" if dist.enabled else ""
+        print(f"{cfg.stage} training: preset {cfg.preset}, {cfg.env.num_envs} envs on {device}{ranks}, "
+              f"{motions.num_clips} clips, {cfg.iterations} iterations -> {out}", file=sys.stderr)  # fmt: skip
     trainer = Trainer(cfg, motions, device, out, motion_specs=specs, base_checkpoint=base, resume=resume,
-                      progress=progress)  # fmt: skip
+                      progress=progress, dist=dist)  # fmt: skip
     values = trainer.train()
-    print(f"done: iteration {trainer.iteration}, reward {values.get('train/reward', float('nan')):.3f}, "
-          f"success {values.get('episode/success', float('nan')):.2f}; checkpoint {out / 'checkpoints' / 'latest.pt'}")  # fmt: skip
+    if dist.is_main:
+        print(f"done: iteration {trainer.iteration}, reward {values.get('train/reward', float('nan')):.3f}, "
+              f"success {values.get('episode/success', float('nan')):.2f}; "
+              f"checkpoint {out / 'checkpoints' / 'latest.pt'}")  # fmt: skip
     return 0
 
 

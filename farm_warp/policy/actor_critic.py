@@ -41,9 +41,9 @@ class ActorCritic(nn.Module):
     def normalize(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         return {k: self.obs_norm[k](obs[k]) for k in OBS_KEYS}
 
-    def update_normalizers(self, obs: dict[str, torch.Tensor]) -> None:
+    def update_normalizers(self, obs: dict[str, torch.Tensor], dist=None) -> None:
         for k in OBS_KEYS:
-            self.obs_norm[k].update(obs[k])
+            self.obs_norm[k].update(obs[k], dist)
 
     def actor_mean(self, norm_obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
         return self.actor(norm_obs)

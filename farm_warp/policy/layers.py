@@ -32,19 +32,24 @@ class RunningNorm(nn.Module):
         self.eps = eps
 
     @torch.no_grad()
-    def update(self, x: torch.Tensor) -> None:
-        x = x.reshape(-1, *self.mean.shape).float()
-        n = x.shape[0]
-        if n == 0:
+    def update(self, x: torch.Tensor, dist=None) -> None:
+        """Merge the statistics of batch ``x`` (over all ranks when ``dist`` is given)."""
+        x = x.reshape(-1, *self.mean.shape).double()
+        moments = torch.cat([x.new_tensor([float(x.shape[0])]), x.sum(0).reshape(-1), x.pow(2).sum(0).reshape(-1)])
+        if dist is not None:
+            dist.all_reduce_sum(moments)
+        n = moments[0]
+        if n <= 0:
             return
-        mean = x.mean(0)
-        var = x.var(0, unbiased=False)
+        k = self.mean.numel()
+        mean = (moments[1 : 1 + k] / n).reshape(self.mean.shape)
+        var = (moments[1 + k :] / n).reshape(self.mean.shape) - mean.pow(2)
         total = self.count + n
-        delta = mean - self.mean
-        w = (n / total).float()
-        self.mean += delta * w
-        self.var = (self.var * (self.count / total).float() + var * w + delta.pow(2) * w * (self.count / total).float())
-        self.count = total
+        a, b = self.count / total, n / total
+        delta = mean - self.mean.double()
+        self.var.copy_((self.var.double() * a + var.clamp_min(0) * b + delta.pow(2) * a * b).float())
+        self.mean.copy_((self.mean.double() + delta * b).float())
+        self.count.copy_(total)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return ((x - self.mean) / torch.sqrt(self.var + self.eps)).clamp(-self.clip, self.clip)

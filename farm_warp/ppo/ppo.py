@@ -12,6 +12,7 @@ from farm_warp.policy.moe import speed_labels
 from farm_warp.ppo import losses
 from farm_warp.ppo.config import PPOConfig
 from farm_warp.ppo.storage import RolloutStorage
+from farm_warp.training.distributed import SINGLE, Dist
 
 
 @dataclass
@@ -29,8 +30,10 @@ class UpdateStats:
 
 
 class PPO:
-    def __init__(self, policy: ActorCritic, cfg: PPOConfig, generator: torch.Generator, lambda_speed: float = 0.0):
+    def __init__(self, policy: ActorCritic, cfg: PPOConfig, generator: torch.Generator, lambda_speed: float = 0.0,
+                 dist: Dist = SINGLE):  # fmt: skip
         cfg.validate()
+        self.dist = dist  # data-parallel: gradients and batch statistics are averaged over ranks
         self.policy = policy
         self.cfg = cfg
         self.generator = generator
@@ -54,8 +57,8 @@ class PPO:
         """last_values: raw value estimates of the observations after the rollout."""
         cfg, policy = self.cfg, self.policy
         advantages, returns = self.returns(storage, last_values)
-        policy.value_norm.update(returns)
-        adv = losses.normalize_advantages(advantages).flatten()
+        policy.value_norm.update(returns, self.dist)
+        adv = self._normalized_advantages(advantages).flatten()
         ret_n = policy.value_norm(returns).flatten()
         old_v_n = policy.value_norm(storage.values).flatten()
         obs = storage.flat_obs()
@@ -86,6 +89,7 @@ class PPO:
                 self.actor_opt.zero_grad(set_to_none=True)
                 self.critic_opt.zero_grad(set_to_none=True)
                 (actor_loss + self.lambda_speed * r_loss + c_loss).backward()
+                self.dist.average_gradients(self.actor_params + self.critic_params)
                 torch.nn.utils.clip_grad_norm_(self.actor_params, cfg.max_grad_norm)
                 torch.nn.utils.clip_grad_norm_(self.critic_params, cfg.max_grad_norm)
                 self.actor_opt.step()
@@ -96,7 +100,18 @@ class PPO:
                              ("router_accuracy", r_acc), ("clip_fraction", clip_frac), ("approx_kl", kl)):  # fmt: skip
                     sums[k] += float(v.detach())
                 count += 1
-        return UpdateStats(**{k: v / count for k, v in sums.items()}, advantage_std=float(advantages.std()))
+        means = torch.tensor([v / count for v in sums.values()], dtype=torch.float64, device=adv.device)
+        means = self.dist.all_reduce_sum(means) / self.dist.world_size
+        return UpdateStats(**dict(zip(sums, means.tolist(), strict=True)), advantage_std=float(advantages.std()))
+
+    def _normalized_advantages(self, advantages: torch.Tensor) -> torch.Tensor:
+        if not self.dist.enabled:
+            return losses.normalize_advantages(advantages)
+        a = advantages.double()
+        m = self.dist.all_reduce_sum(torch.stack([a.new_tensor(float(a.numel())), a.sum(), a.pow(2).sum()]))
+        mean = m[1] / m[0]
+        std = torch.sqrt((m[2] / m[0] - mean**2).clamp_min(0) * m[0] / (m[0] - 1))  # unbiased, as torch.std
+        return ((a - mean) / (std + 1e-8)).to(advantages.dtype)
 
     def state_dict(self) -> dict:
         return {"actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict()}

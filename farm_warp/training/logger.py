@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+import warnings
 from pathlib import Path
 
 
@@ -15,9 +16,13 @@ class RunLogger:
         if resume and self.csv_path.exists():
             with open(self.csv_path, newline="") as f:
                 self._fields = next(csv.reader(f), None)
-        from torch.utils.tensorboard import SummaryWriter
-
-        self.tb = SummaryWriter(log_dir=str(out_dir / "tensorboard"))
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+        except ImportError as e:  # tensorboard is a dependency; a hand-made environment may lack it
+            warnings.warn(f"TensorBoard logging is off ({e}); progress.csv is still written", stacklevel=2)
+            self.tb = None
+        else:
+            self.tb = SummaryWriter(log_dir=str(out_dir / "tensorboard"))
 
     def log(self, iteration: int, values: dict[str, float]) -> None:
         row = {"iteration": iteration, **values}
@@ -27,13 +32,16 @@ class RunLogger:
                 csv.writer(f).writerow(self._fields)
         with open(self.csv_path, "a", newline="") as f:
             csv.writer(f).writerow([_fmt(row.get(k, "")) for k in self._fields])
+        if self.tb is None:
+            return
         for k, v in values.items():
             if isinstance(v, (int, float)) and math.isfinite(v):
                 self.tb.add_scalar(k, v, iteration)
         self.tb.flush()
 
     def close(self) -> None:
-        self.tb.close()
+        if self.tb is not None:
+            self.tb.close()
 
 
 def _fmt(v):

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
+import warnings
 from pathlib import Path
 
 import torch
@@ -14,24 +16,28 @@ from farm_warp.policy.actor_critic import ActorCritic
 from farm_warp.ppo import PPO, RolloutStorage
 from farm_warp.training.checkpoint import CheckpointError, save_checkpoint
 from farm_warp.training.config import TrainConfig
+from farm_warp.training.distributed import SINGLE, Dist
 from farm_warp.training.logger import RunLogger
 from farm_warp.utils.configs import to_dict
 from farm_warp.utils.progress import progress_bar
 
 REWARD_TERMS = ("pos", "rot", "vel", "ang_vel", "root_height", "power")
+RANK_SEED_STRIDE = 1000  # rank r draws its action noise from seed + 1000 r
 
 
 class Trainer:
     def __init__(self, cfg: TrainConfig, motions: MotionLibrary, device: str, out_dir: str | Path,
                  motion_specs: list[str] | None = None, base_checkpoint: dict | None = None,
-                 resume: dict | None = None, progress: bool = True):  # fmt: skip
+                 resume: dict | None = None, progress: bool = True, dist: Dist = SINGLE):  # fmt: skip
         cfg.validate()
         self.cfg = cfg
+        self.dist = dist
         self.out_dir = Path(out_dir)
         self.motion_specs = list(motion_specs or [])
-        self.progress = progress
-        torch.manual_seed(cfg.seed)
-        self.env = TrackingEnv(cfg.env, motions, device)
+        self.progress = progress and dist.is_main
+        torch.manual_seed(cfg.seed)  # the same initial networks on every rank
+        # Each rank samples its own episodes (num_envs is per rank).
+        self.env = TrackingEnv(dataclasses.replace(cfg.env, seed=cfg.env.seed + dist.rank), motions, device)
         self.device = self.env.torch_device
         self.manifest = self.env.motions.manifest()
         shapes = self.env.observation_shapes
@@ -43,10 +49,11 @@ class Trainer:
             self._load_base(base_checkpoint, shapes)
         if cfg.uses_moe and cfg.policy.moe.freezes_base:
             self.policy.freeze_base()
-        self.generator = torch.Generator(device=self.device).manual_seed(cfg.seed)
+        dist.broadcast_module(self.policy)
+        self.generator = torch.Generator(device=self.device).manual_seed(cfg.seed + RANK_SEED_STRIDE * dist.rank)
         moe = cfg.policy.moe
         lambda_speed = moe.lambda_speed if (cfg.uses_moe and moe.uses_sar) else 0.0
-        self.ppo = PPO(self.policy, cfg.ppo, self.generator, lambda_speed)
+        self.ppo = PPO(self.policy, cfg.ppo, self.generator, lambda_speed, dist)
         n = cfg.env.num_envs
         self.storage = RolloutStorage(cfg.ppo.horizon, n, shapes, sk.NUM_DOFS, self.device)
         self.episode_return = torch.zeros(n, device=self.device)
@@ -55,8 +62,10 @@ class Trainer:
         if resume is not None:
             self._restore(resume)
         self.obs = self.env.obs
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        self.logger = RunLogger(self.out_dir, resume=resume is not None)
+        self.logger = None
+        if dist.is_main:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            self.logger = RunLogger(self.out_dir, resume=resume is not None)
 
     # ------------------------------------------------------------------ the loop
     def train(self, iterations: int | None = None) -> dict[str, float]:
@@ -76,7 +85,8 @@ class Trainer:
                     self.save()
         finally:
             bar.close()
-            self.logger.close()
+            if self.logger is not None:
+                self.logger.close()
         return values
 
     def train_iteration(self) -> dict[str, float]:
@@ -89,17 +99,18 @@ class Trainer:
             last_values = self.policy.value_norm.denormalize(self.policy.value(norm).float())
         update = self.ppo.update(self.storage, last_values)
         if self.cfg.stage == "base":  # the fine-tuning stages keep the base's observation statistics
-            self.policy.update_normalizers(self.storage.obs)
+            self.policy.update_normalizers(self.storage.obs, self.dist)
         self._sync()
         t2 = time.perf_counter()
         self.storage.clear()
         self.iteration += 1
-        steps = self.cfg.ppo.horizon * self.cfg.env.num_envs
+        steps = self.cfg.ppo.horizon * self.cfg.env.num_envs * self.dist.world_size
         self.env_steps += steps
         values = {**stats, **{f"loss/{k}" if "loss" in k else f"ppo/{k}": v for k, v in update.as_dict().items()}}
         values.update({"perf/env_steps_per_s": steps / (t2 - t0), "perf/rollout_s": t1 - t0, "perf/update_s": t2 - t1,
                        "env_steps": float(self.env_steps)})  # fmt: skip
-        self.logger.log(self.iteration, values)
+        if self.logger is not None:
+            self.logger.log(self.iteration, values)
         return values
 
     @torch.no_grad()
@@ -137,34 +148,45 @@ class Trainer:
             return_sum += (self.episode_return * done_f).sum()
             self.episode_return *= 1.0 - done_f
         self.obs = obs
-        n = float(self.cfg.ppo.horizon * self.cfg.env.num_envs)
-        episodes = max(float(done_count), 1.0)
+        sums = torch.cat([torch.stack([reward_sum, mpjpe_sum, done_count, success_count, length_sum, return_sum]),
+                          terms_sum, usage])  # fmt: skip
+        sums = self.dist.all_reduce_sum(sums).tolist()  # over all ranks (one host sync per rollout)
+        reward_sum, mpjpe_sum, done_count, success_count, length_sum, return_sum = sums[:6]
+        terms = sums[6 : 6 + len(REWARD_TERMS)]
+        usage = sums[6 + len(REWARD_TERMS) :]
+        n = float(self.cfg.ppo.horizon * self.cfg.env.num_envs * self.dist.world_size)
+        episodes = max(done_count, 1.0)
         values = {
-            "train/reward": float(reward_sum) / n,
-            "tracking/mpjpe_g_mm": 1000 * float(mpjpe_sum) / n,
-            "episode/count": float(done_count),
-            "episode/length": float(length_sum) / episodes,
-            "episode/success": float(success_count) / episodes,
-            "episode/return": float(return_sum) / episodes,
+            "train/reward": reward_sum / n,
+            "tracking/mpjpe_g_mm": 1000 * mpjpe_sum / n,
+            "episode/count": done_count,
+            "episode/length": length_sum / episodes,
+            "episode/success": success_count / episodes,
+            "episode/return": return_sum / episodes,
         }
-        for name, v in zip(REWARD_TERMS, (terms_sum / n).tolist(), strict=True):
-            values[f"reward/{name}"] = v
+        for name, v in zip(REWARD_TERMS, terms, strict=True):
+            values[f"reward/{name}"] = v / n
         if policy.is_moe:
-            for k, share in enumerate((usage / n).tolist()):
-                values[f"moe/experts_{k}"] = share
+            for k, count in enumerate(usage):
+                values[f"moe/experts_{k}"] = count / n
         return values
 
     # ------------------------------------------------------------------ checkpoints
-    def save(self) -> Path:
+    def save(self) -> Path | None:
+        """Write a checkpoint (rank 0; every rank takes part: each rank's env and RNG state is kept)."""
+        per_rank = {"env": self.env.state_dict(), "generator": self.generator.get_state(),
+                    "episode_return": self.episode_return.cpu()}  # fmt: skip
+        ranks = self.dist.gather_to_main(per_rank)
+        if not self.dist.is_main:
+            return None
         payload = {
             "config": to_dict(self.cfg),
             "policy": self.policy.state_dict(),
             "ppo": self.ppo.state_dict(),
             "iteration": self.iteration,
             "env_steps": self.env_steps,
-            "rng": {"torch": torch.get_rng_state(), "generator": self.generator.get_state()},
-            "env": self.env.state_dict(),
-            "episode_return": self.episode_return.cpu(),
+            "rng": {"torch": torch.get_rng_state()},
+            "ranks": ranks,  # per rank: env state, noise generator, running episode returns
             "obs_shapes": {k: list(v) for k, v in self.env.observation_shapes.items()},
             "action_dim": sk.NUM_DOFS,
             "is_moe": self.policy.is_moe,
@@ -192,9 +214,15 @@ class Trainer:
         self.iteration = int(ckpt["iteration"])
         self.env_steps = int(ckpt["env_steps"])
         torch.set_rng_state(ckpt["rng"]["torch"])
-        self.generator.set_state(ckpt["rng"]["generator"])
-        self.env.load_state_dict(ckpt["env"])
-        self.episode_return.copy_(ckpt["episode_return"].to(self.device))
+        ranks = ckpt["ranks"]
+        if len(ranks) == self.dist.world_size:  # the same number of processes: continue exactly
+            mine = ranks[self.dist.rank]
+            self.generator.set_state(mine["generator"])
+            self.env.load_state_dict(mine["env"])
+            self.episode_return.copy_(mine["episode_return"].to(self.device))
+        elif self.dist.is_main:
+            warnings.warn(f"{where}: saved by {len(ranks)} processes, resumed by {self.dist.world_size}: the "
+                          "networks and optimisers continue, the envs start new episodes", stacklevel=2)  # fmt: skip
         self.base_checkpoint_path = ckpt.get("base_checkpoint")
 
     def _load_base(self, base: dict, shapes: dict) -> None:
