@@ -18,6 +18,7 @@ class PPOConfig:
     actor_lr: float = 2e-5  # base training (FARM fine-tuning: 1e-5)
     critic_lr: float = 1e-4  # base training (FARM fine-tuning: 5e-5)
     bf16: bool = False  # autocast the networks in bf16 on CUDA
+    tf32: bool = True  # fp32 matmuls on CUDA tensor cores (TF32); False for strict fp32
 
     def validate(self) -> None:
         if self.horizon < 1 or self.epochs < 1 or self.minibatches < 1:

@@ -40,6 +40,9 @@ class PPO:
         self.lambda_speed = lambda_speed  # > 0 only for MoE variants with a speed-aware router
         self.actor_params = policy.trainable_actor_parameters()
         self.critic_params = list(policy.critic.parameters())
+        if policy.log_std.device.type == "cuda":
+            torch.backends.cuda.matmul.allow_tf32 = cfg.tf32
+            torch.backends.cudnn.allow_tf32 = cfg.tf32
         self.actor_opt = torch.optim.Adam(self.actor_params, lr=cfg.actor_lr)
         self.critic_opt = torch.optim.Adam(self.critic_params, lr=cfg.critic_lr)
 

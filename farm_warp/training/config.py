@@ -62,8 +62,10 @@ def make_config(stage: Stage, preset: str, *, num_envs: int | None = None, itera
     if small:
         actor_lr, critic_lr = 5 * actor_lr, 10 * critic_lr
         policy.log_std = -2.0
+    # paper: 4096 envs x 32 steps in 16 minibatches of 8192 (the MoE's three transformers need
+    # the activations of a minibatch in GPU memory).
     ppo = PPOConfig(actor_lr=actor_lr, critic_lr=critic_lr, bf16=bf16,
-                    epochs=4 if small else 5, minibatches=4)  # fmt: skip
+                    epochs=4 if small else 5, minibatches=4 if small else 16)  # fmt: skip
     # The base policy learns low-dynamic playback (v = 1); FARM accelerates v ~ U[1, 1.5].
     speed = (1.0, 1.0) if stage == "base" else (1.0, 1.5)
     env = EnvConfig(
