@@ -74,8 +74,7 @@ def run(args) -> int:
     from farm_warp.articulation.humanoid import resolve_device
     from farm_warp.evaluation import plots, report
     from farm_warp.evaluation.rollout import ObservationMismatch, evaluate_clips
-    from farm_warp.motion.library import MotionLibrary
-    from farm_warp.motion.sources import load_spec
+    from farm_warp.motion.sources import combine, load_spec
     from farm_warp.motion.stats import frame_joint_speed, plot_speed_survival
     from farm_warp.training.checkpoint import checkpoint_config, load_checkpoint, policy_from_checkpoint
     from farm_warp.utils.io import write_text_atomic
@@ -96,7 +95,7 @@ def run(args) -> int:
         for c in lib.clips:
             c.dataset = label
         libraries.append(lib)
-    motions = libraries[0] if len(libraries) == 1 else MotionLibrary.concat(libraries, device=device)
+    motions = combine(libraries, device)
     plot_clips = args.plot_clips
     if plot_clips is None:
         plot_clips = list(dict.fromkeys(next(c.name for c in motions.clips if c.dataset == d) for d in motions.datasets))

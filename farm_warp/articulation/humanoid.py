@@ -65,6 +65,8 @@ def build_humanoid_builder(config: SimConfig):
         parse_sites=False,
         ignore_names=["floor"],  # the scene adds its own ground
     )
+    # The MJCF's geoms carry their own friction; MuJoCo takes the larger of two touching geoms'.
+    builder.shape_material_mu = [config.friction] * builder.shape_count
     if builder.body_count != sk.NUM_BODIES or builder.joint_dof_count != DOFS_PER_WORLD:
         raise RuntimeError(f"{ASSET}: expected {sk.NUM_BODIES} bodies and {DOFS_PER_WORLD} DoFs, "
                            f"got {builder.body_count} and {builder.joint_dof_count}")

@@ -144,6 +144,10 @@ class TrackingEnv:
             fixed = self.config.fixed_speed or 1.0
             times = torch.zeros(n, device=self.torch_device) if times is None else torch.as_tensor(times)
             speeds = torch.full((n,), fixed, device=self.torch_device) if speeds is None else torch.as_tensor(speeds)
+            if times.shape != (n,) or not torch.isfinite(times).all() or (times < 0).any():
+                raise ValueError(f"times must be {n} finite start times >= 0 (s)")
+            if speeds.shape != (n,) or not torch.isfinite(speeds).all() or (speeds <= 0).any():
+                raise ValueError(f"speeds must be {n} positive playback speeds")
             wp.to_torch(self._clip).copy_(clips.int())
             wp.to_torch(self._time).copy_(times.to(self.torch_device, torch.float32))
             wp.to_torch(self._speed).copy_(speeds.to(self.torch_device, torch.float32))

@@ -83,13 +83,17 @@ def load_spec(spec: str, device: str = "cpu", progress: bool = True) -> MotionLi
 def load_motions(specs: list[str] | None, device: str = "cpu", progress: bool = True) -> MotionLibrary:
     """All specs in one library (``None`` or ``[]``: the embedded clips)."""
     libraries = [load_spec(s, device=device, progress=progress) for s in (specs or [EMBEDDED])]
+    return combine(libraries, device)
+
+
+def combine(libraries: list[MotionLibrary], device: str) -> MotionLibrary:
+    """One library of several; a clip name seen in an earlier source is qualified by its dataset."""
     library = libraries[0] if len(libraries) == 1 else MotionLibrary.concat(libraries, device=device)
-    # The same clip name in two sources: qualify the later ones by their dataset.
     seen: set[str] = set()
     for clip in library.clips:
         if clip.name in seen:
             clip.name = f"{clip.dataset}/{clip.name}"
         if clip.name in seen:
-            raise ValueError(f"clip {clip.name!r} appears twice in the motion sources {specs}")
+            raise ValueError(f"clip {clip.name!r} appears twice in the same dataset")
         seen.add(clip.name)
     return library
