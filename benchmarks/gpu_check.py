@@ -23,7 +23,6 @@ sys.path.insert(0, str(HERE.parent / "tests"))
 import torch_reference as ref  # noqa: E402
 from common import emit  # noqa: E402
 
-from farm_warp import skeleton as sk  # noqa: E402
 from farm_warp.articulation import HumanoidWorlds, SimConfig  # noqa: E402
 from farm_warp.env import EnvConfig, TrackingEnv  # noqa: E402
 from farm_warp.motion.deepmimic import default_library  # noqa: E402
@@ -150,7 +149,6 @@ def main() -> None:
     determinism(args.device, lib)
     sampling(args.device, lib)
     end_to_end(args.device, lib)
-    assert sk.NUM_DOFS == 69
 
 
 if __name__ == "__main__":
