@@ -85,13 +85,45 @@ def pd_variant(mode: str, device: str) -> dict:
     }  # fmt: skip
 
 
+def bench_contacts(n: int, device: str, steps: int, buffers: tuple[int, int], pose: str) -> dict:
+    """Env-step throughput with contact buffers (contacts, constraint rows per world), the
+    humanoids replaying standing clips (walk) or lying ones (getups, roll, crawl: the most
+    ground contact of the embedded clips)."""
+    from farm_warp.env import EnvConfig, TrackingEnv
+    from farm_warp.motion.deepmimic import default_library
+
+    names = ["walk"] if pose == "standing" else ["getup_faceup", "getup_facedown", "roll", "crawl"]
+    lib = default_library(progress=False).select(names)
+    cfg = EnvConfig(num_envs=n, residual_actions=True, termination_distance=None, auto_reset=False, fixed_speed=1.0,
+                    max_episode_steps=10**9)  # fmt: skip
+    cfg.sim.nconmax, cfg.sim.njmax = buffers
+    env = TrackingEnv(cfg, lib, device)
+    env.reset(clips=torch.arange(n, device=env.torch_device) % lib.num_clips)
+    actions = torch.zeros(n, 69, device=env.torch_device)
+    sec = timed(lambda: env.step(actions), steps, device, warmup=2)
+    d = env.art.solver.mjw_data
+    return {"bench": "sim_contacts", "device": device, "device_name": device_name(device), "worlds": n,
+            "nconmax": buffers[0], "njmax": buffers[1], "pose": pose, "env_steps_per_s": round(n / sec, 1),
+            "contacts_per_world": round(int(d.nacon.numpy()[0]) / n, 1)}  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--device", default=default_device())
     parser.add_argument("--worlds", type=int, nargs="*", help="world counts (default depends on the device)")
     parser.add_argument("--steps", type=int, default=None, help="timed control steps per case")
     parser.add_argument("--no-raw", action="store_true", help="skip the plain MuJoCo Warp comparison")
+    parser.add_argument("--contact-buffers", nargs="*", metavar="CONTACTS:ROWS",
+                        help="compare contact buffers per world (e.g. 64:256 256:1024: training's and evaluation's), "
+                             "standing and lying on the ground")  # fmt: skip
     args = parser.parse_args(argv)
+    if args.contact_buffers:
+        pairs = [tuple(int(x) for x in b.split(":")) for b in args.contact_buffers]
+        for n in args.worlds or ([4096] if args.device.startswith("cuda") else [16]):
+            for pair in pairs:
+                for pose in ("standing", "lying"):
+                    emit(bench_contacts(n, args.device, args.steps or 50, pair, pose))
+        return
     gpu = args.device.startswith("cuda")
     worlds = args.worlds or ([1024, 4096, 16384] if gpu else [1, 16, 64])
     steps = args.steps or (200 if gpu else 30)

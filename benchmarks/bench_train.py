@@ -76,7 +76,7 @@ def measure(trainer: Trainer, device: str, iterations: int) -> dict:
 
 def distributed_rank(args, preset: str, envs: int) -> None:
     """One rank of a data-parallel throughput run (inside torchrun)."""
-    from farm_warp.training.distributed import init_from_env, shutdown
+    from farm_warp.utils.distributed import init_from_env, shutdown
 
     dist, device = init_from_env(args.device)
     try:

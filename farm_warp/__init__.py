@@ -1,5 +1,8 @@
 """farm_warp: FARM humanoid motion tracking on NVIDIA Warp, Newton and MuJoCo Warp."""
 
+import os as _os
+import sys as _sys
+
 import warp as _wp
 
 # Nothing here differentiates through Warp (torch trains the policy): skipping adjoint
@@ -9,6 +12,33 @@ _wp.config.enable_backward = False
 __version__ = "0.1.0"
 
 
+def _cuda_driver_present() -> bool:
+    import ctypes
+
+    for name in ("libcuda.so", "libcuda.so.1"):
+        try:
+            ctypes.CDLL(name)
+            return True
+        except OSError:
+            pass
+    return False
+
+
 def quiet_warp() -> None:
-    """Silence Warp's start-up banner and per-module load lines (warnings still print)."""
+    """Silence Warp's start-up banner and per-module load lines (warnings still print).
+
+    On a machine without an NVIDIA driver, Warp's native start-up prints a CUDA warning on every
+    command (into tables and logs too); there it only means "CPU only", so Warp is initialised
+    here with that one line swallowed. With a driver, Warp says what it says."""
     _wp.config.log_level = _wp.LOG_WARNING
+    if not _sys.platform.startswith("linux") or _cuda_driver_present():
+        return
+    _sys.stderr.flush()
+    saved, devnull = _os.dup(2), _os.open(_os.devnull, _os.O_WRONLY)
+    try:
+        _os.dup2(devnull, 2)
+        _wp.init()
+    finally:
+        _os.dup2(saved, 2)
+        _os.close(saved)
+        _os.close(devnull)

@@ -3,6 +3,7 @@
     python -m farm_warp.data import ~/AMASS/CMU ~/AMASS/KIT --out amass.npz   # AMASS .npz -> one library
     python -m farm_warp.data inspect amass.npz                                # clips, durations, fps
     python -m farm_warp.data stats embedded amass.npz --png speeds.png        # joint-speed statistics
+    python -m farm_warp.data play cartwheel --motions embedded --out cartwheel.gif  # look at a clip
 
 ``import`` skips files it cannot use (naming each with the problem) and still writes the
 rest; the output file appears only once complete. Motion arguments accept a library
@@ -15,7 +16,10 @@ import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from farm_warp.motion.clip import MotionFileError
+from farm_warp.utils.cli import positive_float
 
 
 def cmd_import(args) -> int:
@@ -31,14 +35,14 @@ def cmd_import(args) -> int:
         files += find_amass_files(p)
     if not files:
         print("error: no .npz files found in the given paths", file=sys.stderr)
-        return 1
+        return 2
     dataset = args.dataset or (Path(args.paths[0]).name if len(args.paths) == 1 else Path(args.out).stem)
     report = import_amass(files, dataset=dataset, progress=not args.quiet)
     for line in report.lines():
         print(line)
     if not report.imported:
         print(f"error: none of the {len(files)} files could be imported; {args.out} not written", file=sys.stderr)
-        return 1
+        return 2
     library = MotionLibrary.from_clips([c for _, c in report.imported])
     library.save(args.out)
     total = library.durations.sum()
@@ -82,6 +86,30 @@ def cmd_stats(args) -> int:
     return 0
 
 
+def cmd_play(args) -> int:
+    """Render one reference clip alone (no physics): to inspect imported data before training."""
+    from farm_warp.evaluation.video import render
+    from farm_warp.motion.sources import load_motions
+
+    library = load_motions([args.motions], progress=not args.quiet)
+    if args.clip not in library.names:
+        close = [n for n in library.names if args.clip.lower() in n.lower()][:8]
+        hint = f"; similar: {', '.join(close)}" if close else f"; it has: {', '.join(library.names[:12])}"
+        raise ValueError(f"no clip named {args.clip!r} in {args.motions}{hint}")
+    c = library.names.index(args.clip)
+    start, frames = int(library.clip_start_np[c]), int(library.clip_frames_np[c])
+    ref = library.frames["body_pos"][start : start + frames].numpy()
+    if args.speed != 1.0:  # resample the positions as the env plays them: frame k at time k dt v
+        times = np.arange(0.0, (frames - 1) / library.clips[c].fps + 1e-9, args.speed / 30.0) * library.clips[c].fps
+        lo = np.minimum(times.astype(int), frames - 2)
+        a = (times - lo)[:, None, None]
+        ref = (1 - a) * ref[lo] + a * ref[lo + 1]
+    out = Path(args.out or f"{args.clip.replace('/', '_')}.gif")
+    render(ref, out, title=f"{args.clip} (reference, {args.speed:g}x)", speed=args.speed)
+    print(f"wrote {out}: {len(ref)} frames")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m farm_warp.data", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
@@ -100,6 +128,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("motions", nargs="+", help="one or more motion sources (each is one dataset)")
     p.add_argument("--png", help="write the survival-function plot here")
     p.set_defaults(func=cmd_stats)
+    p = sub.add_parser("play", parents=[common], help="render one reference clip to a GIF (headless)")
+    p.add_argument("clip", help="clip name (see inspect)")
+    p.add_argument("--motions", default="embedded", help="library file, AMASS folder/file, or 'embedded' (default)")
+    p.add_argument("--out", help="animation to write, .gif or .mp4 (default: <clip>.gif)")
+    p.add_argument("--speed", type=positive_float, default=1.0, help="playback speed (default 1.0)")
+    p.set_defaults(func=cmd_play)
     return parser
 
 
@@ -108,14 +142,14 @@ def main(argv: list[str] | None = None) -> int:
     from farm_warp import quiet_warp
 
     quiet_warp()
-    if getattr(args, "out", None) and not str(args.out).endswith(".npz"):
+    if args.command == "import" and not str(args.out).endswith(".npz"):
         print(f"error: --out {args.out}: a motion library file must end in .npz", file=sys.stderr)
         return 2
     try:
         return args.func(args)
     except (MotionFileError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
-        return 1
+        return 2  # one convention for every CLI: 2 for bad input
 
 
 if __name__ == "__main__":

@@ -5,27 +5,30 @@
   python -m farm_warp.evaluate --checkpoint runs/farm --motions embedded --plot-clips cartwheel --export-usd eval/usd
 
 Every clip is played once from its first frame, one env per clip, with deterministic
-actions, on flat ground, at --speed. A clip fails if its global MPJPE exceeds 0.5 m at
-any frame or the humanoid falls. Each motion argument is one dataset. Writes, under --out:
-  table.md        Success / MPJPE_g / MPJPE_l per dataset and in total, one row per checkpoint
+actions, on flat ground, at --speed. As in the paper, a clip fails if its global MPJPE
+exceeds 0.5 m at any frame (falls are counted beside it). The paper reports native speed
+(1.0, the default); FARM mines its training clips at 1.25x. Each motion argument is one
+dataset. Writes, under --out:
+  table.md        Success / MPJPE_g / MPJPE_l per dataset and in total, one row per checkpoint,
+                  then failures / falls and the all-clip means
   compare.md      (two checkpoints) every metric of the second relative to the first, and
                   the relative reduction of the failure rate
   clips_<run>.csv per-clip results; summary.json everything above as numbers
   plots/          expert usage per dataset, MPJPE_g over time for --plot-clips, speed survival
 With --export-usd DIR, an animated .usda per --plot-clips clip (simulated humanoid coloured by
-its active experts, reference as a ghost).
+its active experts, reference as a ghost); with --video DIR, the same as a GIF rendered headless.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
 from farm_warp.motion.clip import MotionFileError
 from farm_warp.training.checkpoint import CheckpointError
+from farm_warp.utils.cli import positive_float, positive_int
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -35,13 +38,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="checkpoint file or run directory; give two to compare them")
     p.add_argument("--motions", nargs="+", metavar="SPEC",
                    help="datasets: library .npz, folder/file of AMASS .npz, or 'embedded' (default: embedded)")
-    p.add_argument("--speed", type=float, default=1.0, help="playback speed (default 1.0)")
+    p.add_argument("--speed", type=positive_float, default=1.0, help="playback speed (default 1.0)")
     p.add_argument("--out", default="eval", help="output directory (default: eval)")
     p.add_argument("--device", help="cpu, cuda or cuda:N (default: cuda if present, else cpu)")
-    p.add_argument("--max-envs", type=int, default=1024, help="clips evaluated in parallel (default 1024)")
+    p.add_argument("--max-envs", type=positive_int, default=1024, help="clips evaluated in parallel (default 1024)")
     p.add_argument("--plot-clips", nargs="*", default=None, metavar="CLIP",
                    help="clips to plot over time (default: the first clip of each dataset)")
     p.add_argument("--export-usd", metavar="DIR", help="write animated USD stages of the --plot-clips clips here")
+    p.add_argument("--video", metavar="DIR",
+                   help="write an animation (GIF; .mp4 with --video-format mp4 and ffmpeg) of each --plot-clips clip: "
+                        "the simulated humanoid over the reference ghost, a time bar, the active experts")  # fmt: skip
+    p.add_argument("--video-format", choices=("gif", "mp4"), default="gif", help="animation format (default gif)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     return p
 
@@ -50,7 +57,8 @@ def _labels(paths: list[str]) -> list[str]:
     labels = []
     for p in paths:
         path = Path(p)
-        name = path.name if path.is_dir() else (path.parent.parent.name if path.parent.name == "checkpoints" else path.stem)
+        run_file = path.parent.name == "checkpoints" and (path.stem in ("latest", "best") or path.stem.startswith("iter_"))
+        name = path.name if path.is_dir() else (path.parent.parent.resolve().name if run_file else path.stem)
         labels.append(name if name not in labels else f"{name}_{len(labels)}")
     return labels
 
@@ -73,16 +81,15 @@ def run(args) -> int:
     from farm_warp import skeleton as sk
     from farm_warp.articulation.humanoid import resolve_device
     from farm_warp.evaluation import plots, report
-    from farm_warp.evaluation.rollout import ObservationMismatch, evaluate_clips
+    from farm_warp.evaluation.rollout import ClipEvaluator, ObservationMismatch
     from farm_warp.motion.sources import combine, load_spec
     from farm_warp.motion.stats import frame_joint_speed, plot_speed_survival
     from farm_warp.training.checkpoint import checkpoint_config, load_checkpoint, policy_from_checkpoint
     from farm_warp.utils.io import write_text_atomic
+    from farm_warp.utils.progress import announce_build
 
     if len(args.checkpoint) > 2:
         raise ValueError("give one checkpoint, or two to compare")
-    if not (math.isfinite(args.speed) and args.speed > 0):
-        raise ValueError(f"--speed must be positive, got {args.speed}")
     device = str(resolve_device(args.device))
     progress = not args.quiet
     # Everything is read and checked before anything is evaluated or written.
@@ -111,8 +118,9 @@ def run(args) -> int:
         policies.append((checkpoint_config(ckpt), policy_from_checkpoint(ckpt, device)))
     for label, ckpt, (cfg, policy) in zip(labels, ckpts, policies, strict=True):
         try:
-            out = evaluate_clips(policy, motions, device, speed=args.speed, max_envs=args.max_envs,
-                                 record=set(plot_clips), progress=progress, env_config=cfg.env)  # fmt: skip
+            with announce_build(f"{min(motions.num_clips, args.max_envs)} evaluation envs", device, enabled=progress):
+                evaluator = ClipEvaluator(motions, device, cfg.env, max_envs=args.max_envs)
+            out = evaluator.run(policy, speed=args.speed, record=set(plot_clips), progress=progress)
         except ObservationMismatch as e:
             raise CheckpointError(ckpt["path"], str(e)) from None
         results[label], summaries[label] = out, report.summarize(out)
@@ -132,7 +140,7 @@ def run(args) -> int:
         print(text)
     for label, out in results.items():
         report.write_clip_csv(out, out_dir / f"clips_{label}.csv")
-    write_text_atomic(out_dir / "summary.json", json.dumps(summary, indent=2, default=_json_default) + "\n")
+    write_text_atomic(out_dir / "summary.json", json.dumps(report.json_safe(summary), indent=2, allow_nan=False) + "\n")
     plot_dir = out_dir / "plots"
     for label, out in results.items():
         plots.expert_usage_pies(summaries[label], plot_dir / f"experts_{label}.png", title=f"{label}: active experts")
@@ -142,6 +150,14 @@ def run(args) -> int:
     speeds = {d: np.concatenate([frame_joint_speed(motions, i) * args.speed for i, c in enumerate(motions.clips)
                                  if c.dataset == d]) for d in motions.datasets}  # fmt: skip
     plot_speed_survival(speeds, plot_dir / "speed_survival.png", title=f"Motion dynamics at {args.speed:g}x")
+    if args.video:
+        from farm_warp.evaluation.video import clip_video
+
+        for label, out in results.items():
+            for r in out:
+                if r.trace:
+                    path = clip_video(r, Path(args.video) / f"{label}_{_safe(r.name)}.{args.video_format}", args.speed)
+                    print(f"wrote {path}")
     if args.export_usd:
         from farm_warp.evaluation.usd_export import export_clip
 
@@ -156,14 +172,6 @@ def run(args) -> int:
 
 def _safe(name: str) -> str:
     return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)
-
-
-def _json_default(x):
-    import numpy as np
-
-    if isinstance(x, np.generic):
-        return x.item()
-    raise TypeError(type(x).__name__)
 
 
 if __name__ == "__main__":

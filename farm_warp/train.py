@@ -32,6 +32,9 @@ from pathlib import Path
 from farm_warp.motion.clip import MotionFileError
 from farm_warp.policy.config import MoEVariant
 from farm_warp.training.checkpoint import CheckpointError
+from farm_warp.training.config import PRESETS
+from farm_warp.utils.cli import fraction, non_negative_int, positive_float, positive_int
+from farm_warp.utils.progress import announce_build
 
 VARIANTS = MoEVariant.__args__  # type: ignore[attr-defined]
 
@@ -42,19 +45,35 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stage", choices=("base", "mine", "farm"), default="base", help="pipeline stage (default: base)")
     p.add_argument("--motions", nargs="+", metavar="SPEC",
                    help="motion library .npz, folder/file of AMASS .npz, or 'embedded' (default: embedded)")
+    p.add_argument("--clips", nargs="+", metavar="CLIP",
+                   help="train on these clips only: names, or a JSON list such as mined_clips.json (--stage farm)")
     p.add_argument("--device", help="cpu, cuda or cuda:N (default: cuda if present, else cpu)")
-    p.add_argument("--num-envs", type=int, help="parallel envs (default: 16 for small, 4096 for paper)")
-    p.add_argument("--preset", choices=("small", "paper"),
-                   help="network sizes and rates (default: small on cpu, paper on cuda)")
-    p.add_argument("--iterations", type=int, help="PPO iterations (default: 50 small, 10000 paper)")
+    p.add_argument("--preset", choices=PRESETS,
+                   help="recipe: paper (FARM/ProtoMotions values), fast (minutes on one GPU), small (fast at CPU "
+                        "scale) (default: fast on cuda, small on cpu)")  # fmt: skip
+    p.add_argument("--num-envs", type=positive_int, help="parallel envs (default: 16 small, 4096 fast and paper)")
+    p.add_argument("--iterations", type=positive_int, help="PPO iterations (default: the preset's)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
+                   help="override any config field, e.g. --set ppo.actor_lr=3e-4 --set env.termination_distance=0.3 "
+                        "(repeatable; names are checked)")  # fmt: skip
+    p.add_argument("--eval-every", type=non_negative_int,
+                   help="iterations between deterministic evaluations of every training clip (0: none; "
+                        "default: the preset's)")  # fmt: skip
+    p.add_argument("--target-success", type=fraction, metavar="RATE",
+                   help="stop once the evaluation's success rate reaches RATE (e.g. 0.9)")
+    p.add_argument("--time-limit", type=positive_float, metavar="MIN",
+                   help="stop once the run has trained MIN minutes in all (counted across --resume)")
+    p.add_argument("--stop-after", type=positive_float, metavar="MIN",
+                   help="stop this invocation after MIN minutes, with a checkpoint (for machines lent by the hour)")
     p.add_argument("--out", help="run directory (default: runs/<stage>-<time>)")
+    p.add_argument("--keep-checkpoints", action="store_true",
+                   help="keep a checkpoint every few iterations (default: only latest.pt and best.pt)")
     p.add_argument("--resume", metavar="CKPT", help="checkpoint file or run directory to continue exactly")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument("--base-checkpoint", metavar="CKPT", help="base policy for --stage mine and farm")
-    p.add_argument("--clips", metavar="JSON", help="clip list for --stage farm (mined_clips.json)")
     p.add_argument("--variant", choices=VARIANTS, default="res_moe", help="FARM variant / ablation (default: res_moe)")
-    p.add_argument("--speed", type=float, default=1.25, help="playback speed for --stage mine (default: 1.25)")
-    p.add_argument("--terrain", choices=("flat", "rough"), help="training ground (default: flat small, rough paper)")
+    p.add_argument("--speed", type=positive_float, default=1.25, help="playback speed for --stage mine (default: 1.25)")
+    p.add_argument("--terrain", choices=("flat", "rough"), help="training ground (default: the preset's)")
     p.add_argument("--bf16", action="store_true", help="bf16 autocast for the networks (CUDA)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     return p
@@ -63,7 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from farm_warp import quiet_warp
-    from farm_warp.training.distributed import init_from_env, shutdown
+    from farm_warp.utils.distributed import init_from_env, shutdown
 
     quiet_warp()
     try:
@@ -89,6 +108,7 @@ def run(args, dist, device: str | None) -> int:
     from farm_warp.motion.sources import load_motions
     from farm_warp.training.checkpoint import checkpoint_config, load_checkpoint
     from farm_warp.training.config import make_config
+    from farm_warp.utils.configs import apply_overrides
 
     device = str(resolve_device(device))
     out = Path(args.out or f"runs/{args.stage}-{time.strftime('%Y%m%d-%H%M%S')}")
@@ -123,7 +143,7 @@ def run(args, dist, device: str | None) -> int:
             out = Path(resume["path"]).parent.parent  # runs/x/checkpoints/latest.pt -> runs/x
         specs = args.motions or resume.get("motion_specs") or None
     else:
-        preset = args.preset or ("paper" if device.startswith("cuda") else "small")
+        preset = args.preset or ("fast" if device.startswith("cuda") else "small")
         cfg = make_config(args.stage, preset, num_envs=args.num_envs, iterations=args.iterations, seed=args.seed,
                           variant=args.variant, bf16=args.bf16, terrain=args.terrain)  # fmt: skip
         specs = args.motions
@@ -132,28 +152,66 @@ def run(args, dist, device: str | None) -> int:
                 raise ValueError("--stage farm needs --base-checkpoint (a checkpoint of --stage base)")
             base = load_checkpoint(args.base_checkpoint)
             specs = specs or base.get("motion_specs") or None
+    apply_overrides(cfg, args.overrides)
+    if args.eval_every is not None:
+        cfg.evaluation.every = args.eval_every
+    if args.target_success is not None:
+        cfg.evaluation.target_success = args.target_success
+    if args.time_limit is not None:
+        cfg.time_limit_min = args.time_limit
+    if args.keep_checkpoints:
+        cfg.keep_checkpoints = True
+    cfg.validate()
     motions = load_motions(specs, device=device, progress=progress)
     if resume is not None:
         names = [m["name"] for m in resume.get("motion_manifest", [])]
-        if names and motions.names != names:  # e.g. a farm run trained on a mined subset
+        if names and motions.names != names:  # e.g. a run trained on a subset of its motions
             motions = motions.select(names)
-    elif args.stage == "farm" and args.clips:
-        from farm_warp.training.mining import read_clip_list
-
-        motions = motions.select(read_clip_list(args.clips))
+    elif args.clips:
+        motions = motions.select(clip_names(args.clips))
     if dist.is_main:
         ranks = f" x {dist.world_size} processes" if dist.enabled else ""
         print(f"{cfg.stage} training: preset {cfg.preset}, {cfg.env.num_envs} envs on {device}{ranks}, "
               f"{motions.num_clips} clips, {cfg.iterations} iterations -> {out}", file=sys.stderr)  # fmt: skip
-    trainer = Trainer(cfg, motions, device, out, motion_specs=specs, base_checkpoint=base, resume=resume,
-                      progress=progress, dist=dist)  # fmt: skip
-    values = trainer.train()
+    with announce_build(f"{cfg.env.num_envs} envs and the {cfg.preset} policy", device, enabled=dist.is_main):
+        trainer = Trainer(cfg, motions, device, out, motion_specs=specs, base_checkpoint=base, resume=resume,
+                          progress=progress, dist=dist)  # fmt: skip
+    values = trainer.train(stop_after_s=60.0 * args.stop_after if args.stop_after else None)
     if dist.is_main:
-        print(f"done: iteration {trainer.iteration}, reward {values.get('train/reward', float('nan')):.3f}, "
-              f"success {values.get('episode/success', float('nan')):.2f}; "
-              f"checkpoint {out / 'checkpoints' / 'latest.pt'}")  # fmt: skip
+        ev = trainer.last_eval
+        headline = (f"evaluation success {ev['eval/success']:.2f} ({int(ev['eval/clips_failed'])} of "
+                    f"{motions.num_clips} clips fail), MPJPE_g {ev['eval/mpjpe_g_all_mm']:.0f} mm (all clips)"
+                    if ev else f"reward {values.get('train/reward', float('nan')):.3f}")  # fmt: skip
+        why = trainer.stop_reason or f"iteration {trainer.iteration}"
+        print(f"done ({why}): {headline}; checkpoints in {out / 'checkpoints'} (latest.pt, best.pt)")
+        print(next_commands(cfg.stage, out, specs, trainer.base_checkpoint_path, trainer.stop_reason))
     return 0
 
+
+def next_commands(stage: str, out: Path, specs: list[str] | None, base: str | None, stop_reason: str | None) -> str:
+    """What to run next, spelled out."""
+    motions = f" --motions {' '.join(specs)}" if specs else ""
+    best = out / "checkpoints" / "best.pt"
+    lines = ["next:"]
+    if stop_reason and "resume" in stop_reason:
+        lines.append(f"  python -m farm_warp.train --resume {out}          # continue training")
+    if stage == "base":
+        lines.append(f"  python -m farm_warp.evaluate --checkpoint {best}{motions}")
+        lines.append(f"  python -m farm_warp.train --stage mine --base-checkpoint {best}{motions}")
+    else:
+        base_arg = f" --checkpoint {base}" if base else ""
+        lines.append(f"  python -m farm_warp.evaluate{base_arg} --checkpoint {best}{motions} --speed 1.25")
+    return "\n".join(lines)
+
+
+def clip_names(items: list[str]) -> list[str]:
+    """--clips: clip names, or JSON files holding a list of names (a mining report)."""
+    from farm_warp.training.mining import read_clip_list
+
+    names: list[str] = []
+    for item in items:
+        names += read_clip_list(item) if item.endswith(".json") else [item]
+    return names
 
 if __name__ == "__main__":
     sys.exit(main())

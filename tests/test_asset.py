@@ -4,8 +4,8 @@ import mujoco
 import numpy as np
 
 from farm_warp import skeleton as sk
-from farm_warp.assets.generate import ASSET_PATH, generate
 from farm_warp.articulation.humanoid import standing_height
+from farm_warp.assets.generate import ASSET_PATH, generate
 
 
 def test_committed_asset_equals_generator_output():

@@ -45,7 +45,8 @@ def test_ranks_keep_identical_parameters_through_training(tmp_path, embedded_lib
     ckpt = load_checkpoint(tmp_path)
     assert ckpt["iteration"] == 3 and len(ckpt["ranks"]) == 2
     assert ckpt["env_steps"] == 3 * 8 * 2 * 2
-    assert len((tmp_path / "progress.csv").read_text().splitlines()) == 4
+    lines = (tmp_path / "progress.csv").read_text().splitlines()
+    assert len(lines) == 5 and lines[1].startswith("0,")  # header, the untrained policy's evaluation, 3 iterations
     # any number of processes can resume it: here one
     from farm_warp.training.runner import Trainer
 
@@ -65,7 +66,7 @@ def test_a_data_parallel_update_equals_the_single_process_update_on_the_whole_ba
     assert run.returncode == 0, run.stderr[-3000:]
     from distributed_worker import fixed_batch, update
 
-    from farm_warp.training.distributed import Dist
+    from farm_warp.utils.distributed import Dist
 
     policy, storage, last = fixed_batch(8)
     single, grads = update(policy, storage, last, Dist())

@@ -44,8 +44,6 @@ def test_observations_match_the_torch_reference(embedded_library, terrain):
     p = cfg.terrain.obs_points
     torch.testing.assert_close(obs["terrain"], ref.terrain_obs(pos, quat, p, cfg.terrain.obs_spacing, ground),
                                atol=2e-5, rtol=1e-4)  # fmt: skip
-    speed = ref.reference_speed(pos, t["pos"][:, 0], env.info["speed"], env.dt)
-    torch.testing.assert_close(env.info["ref_speed"], speed, atol=1e-4, rtol=1e-4)
     assert obs["self"].shape == (4, 358) and obs["targets"].shape == (4, 15, 433) and obs["terrain"].shape == (4, 256)
     if terrain == "rough":  # the terrain is really there under some env
         assert env.terrain.heights.max() > 0.05
@@ -83,8 +81,21 @@ def test_the_reference_state_has_zero_error_and_maximal_reward(embedded_library)
     # velocities come from finite differences of positions vs of joint angles: equal to O(dt^2)
     assert reward.min() > cfg.max_reward - 0.005
     assert not terminated.any() and not truncated.any()
-    # the target observation of a tracked state: zero offset to frame 1 at v = 1 only where the clip is still
-    assert torch.isfinite(env.obs["targets"]).all()
+    # The target offsets of a tracked state are the clip's own displacements to frames f + k, in
+    # the heading frame of the root at f; the time feature is k dt (these clips are long enough).
+    lib, first = embedded_library, torch.tensor([0, 5, 10, 20])
+    for i, (c, f) in enumerate(zip(clips.tolist(), first.tolist(), strict=True)):
+        start = int(lib.clip_start_np[c])
+        pos = lib.frames["body_pos"][start : start + lib.clips[c].num_frames].double()
+        root = lib.frames["body_quat"][start + f, 0].double()  # x, y, z, w
+        x, y, z, w = root.tolist()
+        yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))  # heading of the root's x axis
+        rot = torch.tensor([[np.cos(yaw), np.sin(yaw), 0], [-np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
+        for k in (1, 4, 15):
+            offset = (pos[f + k] - pos[f]) @ rot.T  # world -> heading frame
+            got = env.obs["targets"][i, k - 1, :-1].view(24, 18)[:, 0:3].double()
+            torch.testing.assert_close(got, offset, atol=2e-5, rtol=1e-4)
+            assert abs(float(env.obs["targets"][i, k - 1, -1]) - k / 30) < 1e-5
 
 
 def test_displacing_one_env_terminates_only_it_after_the_grace_period(embedded_library):
@@ -173,3 +184,80 @@ def test_bad_actions_raise_and_nan_never_poisons_other_envs(embedded_library):
         assert torch.isfinite(x.art.joint_q).all() and torch.isfinite(x.obs["self"]).all()
     for p, q in zip(_sim(x), _sim(y), strict=True):
         assert torch.equal(p[[0, 2]], q[[0, 2]])
+
+
+def test_residual_targets_at_zero_action_replay_the_reference(embedded_library):
+    """With residual targets, a = 0 makes the PD targets the reference's next hinge angles plus the
+    velocity feed-forward (kd / kp) qd_ref: what the articulation receives, exactly."""
+    cfg = EnvConfig(num_envs=3, residual_actions=True, seed=3)
+    env = TrackingEnv(cfg, embedded_library, "cpu")
+    env.step(torch.zeros(3, sk.NUM_DOFS))
+    clips, times, speeds = env.info["clip"].clone(), env.info["time"].clone(), env.info["speed"].clone()
+    before = env.art.joint_targets.clone()
+    env.step(torch.zeros(3, sk.NUM_DOFS))
+    lib = env.motions
+    dofs = sk.dof_arrays()
+    gain = torch.as_tensor(dofs["damping"] / dofs["stiffness"], dtype=torch.float32)
+    for i in range(3):  # the episode each env was in when the step began
+        c = int(clips[i])
+        f = (float(times[i]) + env.dt * float(speeds[i])) * lib.clips[c].fps  # the next frame, fractional
+        f0 = min(int(f), lib.clips[c].num_frames - 2)
+        a = f - f0
+        start = int(lib.clip_start_np[c])
+        q = (1 - a) * lib.frames["joint_q"][start + f0] + a * lib.frames["joint_q"][start + f0 + 1]
+        qd = ((1 - a) * lib.frames["joint_qd"][start + f0] + a * lib.frames["joint_qd"][start + f0 + 1]) * speeds[i]
+        torch.testing.assert_close(env.art.joint_targets[i], q + gain * qd, atol=1e-4, rtol=1e-4)
+    assert not torch.equal(before, env.art.joint_targets)
+
+
+def test_the_reference_replay_tracks_the_asap_clips(asap_dir):
+    """The untrained residual policy (a = 0) replays each real ASAP clip from its first frame. Over
+    12 steps it stays close to the reference (measured on CPU: 23 mm mean, 35 mm on the worst clip,
+    no body ever 0.25 m off). A regression in the data, the reset state, PD or the contacts shows here."""
+    from farm_warp.motion.sources import load_motions
+
+    lib = load_motions([str(asap_dir)], device="cpu", progress=False)
+    n = lib.num_clips
+    cfg = EnvConfig(num_envs=n, residual_actions=True, termination_distance=None, auto_reset=False, fixed_speed=1.0)
+    env = TrackingEnv(cfg, lib, "cpu")
+    env.reset(clips=torch.arange(n))
+    errors, worst_body = [], torch.zeros(n)
+    for _ in range(12):
+        env.step(torch.zeros(n, sk.NUM_DOFS))
+        errors.append(env.info["mpjpe_g"].clone())
+        worst_body = torch.maximum(worst_body, env.info["max_body_error"])
+    per_clip = torch.stack(errors).mean(0)
+    assert float(per_clip.mean()) < 0.035, f"mean replay error {1000 * float(per_clip.mean()):.1f} mm"
+    worst = int(per_clip.argmax())
+    assert float(per_clip[worst]) < 0.05, f"{lib.clips[worst].name}: replay error {1000 * float(per_clip[worst]):.1f} mm"
+    assert float(worst_body.max()) < 0.25, "a body drifted past the termination distance"
+
+
+def test_the_speed_label_is_the_references_body_speed(embedded_library):
+    """FARM's router label: the reference's mean body linear speed at the current frame, times
+    the playback speed. Checked against finite differences of the clip's body positions (not a
+    copy of the kernel), at reset and after a step that moves the humanoid off the reference
+    (the simulated state must not leak into it)."""
+    lib = embedded_library
+    names = ["spin", "cartwheel", "walk", "run"]
+    clips = torch.tensor([lib.names.index(n) for n in names])
+    frames = torch.tensor([10, 20, 5, 8])
+    speeds = torch.tensor([1.0, 2.0, 1.0, 2.0])  # integer frames before and after one step
+    cfg = EnvConfig(num_envs=4, termination_distance=None, auto_reset=False)
+    env = TrackingEnv(cfg, lib, "cpu")
+
+    def expected(offset):
+        out = []
+        for c, f, v in zip(clips.tolist(), frames.tolist(), speeds.tolist(), strict=True):
+            start, n = int(lib.clip_start_np[c]), int(lib.clip_frames_np[c])
+            pos = lib.frames["body_pos"][start : start + n].numpy().astype(np.float64)
+            vel = np.gradient(pos, 1.0 / lib.clips[c].fps, axis=0)
+            out.append(v * np.linalg.norm(vel[f + int(offset * v)], axis=-1).mean())
+        return torch.tensor(out, dtype=torch.float32)
+
+    env.reset(clips=clips, times=frames / 30.0, speeds=speeds)
+    torch.testing.assert_close(env.info["ref_body_speed"], expected(0), rtol=1e-4, atol=1e-4)
+    env.step(_random_actions(4, 9, scale=1.0))
+    assert env.info["mpjpe_g"].min() > 0.01, "the humanoids should be off their references"
+    torch.testing.assert_close(env.info["ref_body_speed"], expected(1), rtol=1e-4, atol=1e-4)  # v counted once
+

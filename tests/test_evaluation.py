@@ -1,7 +1,6 @@
 """Evaluation: metric functions by hand, a perfectly tracked clip, comparisons, USD, the CLI's errors."""
 
 import json
-import math
 
 import numpy as np
 import pytest
@@ -53,8 +52,31 @@ def test_a_perfectly_tracked_clip_succeeds_with_zero_error(embedded_library):
     assert trace["sim_pos"].shape == (results[1].frames + 1, 24, 3)
 
 
+def test_evaluation_numbers_are_the_metrics_of_what_was_simulated(embedded_library):
+    """A physical rollout (residual targets, a = 0: the humanoid drifts off the reference): each
+    clip's reported numbers are the metrics module's functions applied to the recorded frames."""
+    motions = embedded_library.select(["walk", "dance_a"])
+    cfg = make_config("base", "small", num_envs=2)
+    torch.manual_seed(0)
+    from farm_warp.policy.actor_critic import ActorCritic
+
+    policy = ActorCritic(cfg.policy, {"self": (358,), "targets": (15, 433), "terrain": (256,)}, 69)
+    results = evaluate_clips(policy, motions, "cpu", record={"walk", "dance_a"}, progress=False, env_config=cfg.env)
+    for r in results:
+        sim, ref = torch.as_tensor(r.trace["sim_pos"][1:]), torch.as_tensor(r.trace["ref_pos"][1:])
+        g, l = metrics.mpjpe_global(sim, ref), metrics.mpjpe_local(sim, ref)
+        assert g.max() > 0.02, "the rollout should leave the reference"
+        assert r.mpjpe_g == pytest.approx(1000 * float(g.mean()), rel=1e-5)
+        assert r.mpjpe_l == pytest.approx(1000 * float(l.mean()), rel=1e-5)
+        assert r.max_mpjpe_g == pytest.approx(float(g.max()), rel=1e-5)
+        assert r.success == bool(g.max() <= 0.5)
+        full_sim, full_ref = torch.as_tensor(r.trace["sim_pos"]), torch.as_tensor(r.trace["ref_pos"])
+        assert r.vel_error == pytest.approx(1000 * float(metrics.velocity_error(full_sim, full_ref).mean()), rel=1e-4)
+
+
 def _result(name, dataset, success, g, l, share=None):
-    return ClipResult(name, dataset, 30, success, False, 0.1 if success else 0.9, g, l, 1.0, 2.0, 1.0, share)
+    return ClipResult(name, dataset, 30, success, False, 0.1 if success else 0.9, g, l, 1.0, 2.0, 1.0, 30 if success else 12,
+                      share)
 
 
 def test_summaries_and_relative_changes():
@@ -111,19 +133,53 @@ def test_evaluate_cli_writes_tables_plots_and_usd(tiny_checkpoint, tmp_path, cap
     out = tmp_path / "eval"
     code = eval_cli.main(["--checkpoint", str(tiny_checkpoint), "--checkpoint", str(tiny_checkpoint),
                           "--motions", "embedded", "--out", str(out), "--plot-clips", "walk",
-                          "--export-usd", str(tmp_path / "usd"), "--quiet", "--speed", "1.25"])  # fmt: skip
+                          "--export-usd", str(tmp_path / "usd"), "--video", str(tmp_path / "video"), "--quiet",
+                          "--speed", "1.25"])  # fmt: skip
     assert code == 0
     name = tiny_checkpoint.name
-    summary = json.loads((out / "summary.json").read_text())
+
+    def no_nan(constant):
+        pytest.fail(f"summary.json holds {constant}: not valid JSON")
+
+    summary = json.loads((out / "summary.json").read_text(), parse_constant=no_nan)
     assert summary["speed"] == 1.25 and set(summary["results"]) == {name, f"{name}_1"}
     assert summary["results"][name]["Total"]["clips"] == 15
     assert (out / "table.md").exists() and (out / "compare.md").exists()
     assert len((out / f"clips_{name}.csv").read_text().splitlines()) == 16
     assert (out / "plots" / "speed_survival.png").exists() and (out / "plots" / f"mpjpe_{name}_walk.png").exists()
     assert (tmp_path / "usd" / f"{name}_walk.usda").exists()
+    from PIL import Image
+
+    with Image.open(tmp_path / "video" / f"{name}_walk.gif") as gif:  # every 2nd frame, 1 + frames recorded
+        walk = next(r for r in report_rows(out / f"clips_{name}.csv") if r[0] == "walk")
+        assert gif.n_frames == (int(walk[2]) + 2) // 2 and gif.size[0] > 200
+    # the untrained policy fails every clip: the MPJPE over successful clips is null, the all-clip one is there
+    total = summary["results"][name]["Total"]
+    if total["success_rate"] == 0:
+        assert total["mpjpe_g"] is None and total["mpjpe_g_all"] > 0
+    table = (out / "table.md").read_text()
+    assert "MPJPE_g all" in table and "failed / fell" in table
     # same policy twice: no change anywhere
     rel = summary["comparison"]["relative"]["Total"]
-    assert all(v == 0 or math.isnan(v) for v in rel.values())
+    assert all(v == 0 or v is None for v in rel.values())
+
+
+def report_rows(path):
+    import csv
+
+    return list(csv.reader(open(path)))[1:]
+
+
+def test_data_play_renders_a_reference_clip(tmp_path, capsys):
+    from PIL import Image
+
+    from farm_warp import data as data_cli
+
+    assert data_cli.main(["play", "run", "--out", str(tmp_path / "run.gif"), "--quiet"]) == 0
+    with Image.open(tmp_path / "run.gif") as gif:
+        assert gif.n_frames >= 10
+    assert data_cli.main(["play", "rnu", "--quiet"]) == 2
+    assert "no clip named 'rnu'" in capsys.readouterr().err
 
 
 def test_evaluate_cli_bad_input_names_it_and_overwrites_nothing(tiny_checkpoint, tmp_path, capsys):
@@ -138,7 +194,12 @@ def test_evaluate_cli_bad_input_names_it_and_overwrites_nothing(tiny_checkpoint,
     junk = tmp_path / "junk.pt"
     junk.write_bytes(b"not a checkpoint")
     assert eval_cli.main(["--checkpoint", str(junk), "--out", str(out), "--quiet"]) == 2
-    assert "junk.pt: cannot be read" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "junk.pt: is not a torch file" in err and len(err.strip().splitlines()) == 1
+    motion = tmp_path / "motion.npz"
+    np.savez(motion, poses=np.zeros((3, 72)))
+    assert eval_cli.main(["--checkpoint", str(motion), "--out", str(out), "--quiet"]) == 2
+    assert "motion.npz: is a numpy .npz archive" in capsys.readouterr().err
     ckpt = torch.load(tiny_checkpoint / "checkpoints" / "latest.pt", weights_only=True)
     ckpt["obs_shapes"]["targets"] = [10, 433]  # trained with another number of target frames
     bad = tmp_path / "mismatch.pt"

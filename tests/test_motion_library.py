@@ -74,7 +74,7 @@ def test_import_cli_skips_bad_files_reports_them_and_writes_the_rest(tmp_path, a
     bad_only = tmp_path / "bad"
     bad_only.mkdir()
     (bad_only / "x.npz").write_text("junk")
-    assert data_cli.main(["import", str(bad_only), "--out", str(tmp_path / "none.npz"), "--quiet"]) == 1
+    assert data_cli.main(["import", str(bad_only), "--out", str(tmp_path / "none.npz"), "--quiet"]) == 2  # bad input: exit code 2, as in every CLI
     assert not (tmp_path / "none.npz").exists()
 
 

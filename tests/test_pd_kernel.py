@@ -40,7 +40,8 @@ def test_actions_map_to_targets_with_clamping_and_nan_guard():
     n, nd, coords = 3, sk.NUM_DOFS, 7 + sk.NUM_DOFS
     actions = np.linspace(-2, 2, n * nd).reshape(n, nd).astype(np.float32)
     actions[2, 5] = np.nan
-    offset = np.full(nd, 0.1, np.float32)
+    offset = np.full((n, nd), 0.1, np.float32)
+    offset[1] = -0.3  # per-world offsets (residual targets around each world's reference)
     scale = np.full(nd, np.pi, np.float32)
     target_q = wp.zeros(n * coords, dtype=float)
     targets = wp.zeros((n, nd), dtype=float)
@@ -48,7 +49,27 @@ def test_actions_map_to_targets_with_clamping_and_nan_guard():
     wp.launch(pd.actions_to_targets, dim=(n, nd), inputs=[wp.array(actions), wp.array(offset), wp.array(scale), coords, 7],
               outputs=[target_q, targets, power])
     a = np.nan_to_num(actions, nan=0.0).clip(-1, 1)
-    expected = 0.1 + np.pi * a
-    np.testing.assert_allclose(targets.numpy(), expected, rtol=1e-6)
-    np.testing.assert_allclose(target_q.numpy().reshape(n, coords)[:, 7:], expected, rtol=1e-6)
+    expected = offset + np.pi * a
+    np.testing.assert_allclose(targets.numpy(), expected, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(target_q.numpy().reshape(n, coords)[:, 7:], expected, rtol=1e-6, atol=1e-6)
     assert np.all(power.numpy() == 0.0)
+
+
+def test_reference_offset_turns_pd_into_velocity_tracking():
+    """With offset = q_ref + (kd/kp) qd_ref, kp (offset - q) - kd qd == kp (q_ref - q) + kd (qd_ref - qd)."""
+    rng = np.random.default_rng(0)
+    n, nd = 4, sk.NUM_DOFS
+    kp = rng.uniform(100, 1000, nd).astype(np.float32)
+    kd = (kp / 10).astype(np.float32)
+    kp[3] = 0.0  # a limp joint gets no feed-forward (no division by zero)
+    ref_q, ref_qd = (rng.normal(size=(n, nd)).astype(np.float32) for _ in range(2))
+    q, qd = (rng.normal(size=(n, nd)).astype(np.float32) for _ in range(2))
+    offset = wp.zeros((n, nd), dtype=float)
+    wp.launch(pd.reference_offset, dim=(n, nd), inputs=[wp.array(ref_q), wp.array(ref_qd), wp.array(kp), wp.array(kd)],
+              outputs=[offset])
+    off = offset.numpy()
+    assert np.all(off[:, 3] == ref_q[:, 3])
+    live = kp > 0
+    tau = kp * (off - q) - kd * qd
+    expected = kp * (ref_q - q) + kd * (ref_qd - qd)
+    np.testing.assert_allclose(tau[:, live], expected[:, live], rtol=1e-4, atol=1e-2)

@@ -1,5 +1,7 @@
 """FC tracker and FARM's residual MoE: equivalence at init, DEA, SAR labels, freezing, strict loading."""
 
+import copy
+
 import pytest
 import torch
 
@@ -107,7 +109,77 @@ def test_frozen_parameters_get_no_gradient_and_do_not_change():
     assert any(not torch.equal(v, moe.actor.router.state_dict()[k]) for k, v in learn.items())
     assert any(not torch.equal(v, base.head.state_dict()[k]) for k, v in head.items())
     assert not torch.equal(proj, moe.actor.experts[0].proj.weight)
-    assert stats.router_loss > 0 and 0 <= stats.router_accuracy <= 1
+    assert stats.router_loss > 0
+
+
+def test_after_farm_updates_the_experts_change_the_actions_they_run_on():
+    _, moe = _pair()
+    moe.freeze_base()
+    ppo = PPO(moe, PPOConfig(epochs=2, minibatches=2, actor_lr=1e-3), torch.Generator().manual_seed(0), lambda_speed=1.0)
+    for seed in range(3):
+        ppo.update(_random_storage(moe, seed=seed), torch.zeros(16))
+    obs = _obs(64, seed=7)
+    actions, _, _, aux = moe.act(obs, deterministic=True)
+    without = copy.deepcopy(moe)
+    with torch.no_grad():
+        for expert in without.actor.experts:
+            expert.proj.weight.zero_()
+            expert.proj.bias.zero_()
+    plain, _, _, aux_plain = without.act(obs, deterministic=True)
+    assert torch.equal(aux["active_experts"], aux_plain["active_experts"])  # the router is not an expert
+    active = aux["active_experts"] > 0
+    assert active.any() and (~active).any(), "the test needs rows with and without experts"
+    assert torch.equal(actions[~active], plain[~active]), "an expert changed a row it does not run on"
+    assert (actions[active] - plain[active]).abs().amax(-1).min() > 1e-6, "a running expert changed nothing"
+
+
+@pytest.mark.parametrize("variant", ["res_moe", "top1"])
+def test_active_experts_follow_the_routers_argmax(variant):
+    _, moe = _pair(variant=variant)
+    with torch.no_grad():
+        torch.manual_seed(1)
+        moe.actor.router[-1].weight.normal_(0, 5.0)
+    obs = _obs(256, seed=3)
+    _, _, _, aux = moe.act(obs, deterministic=True)
+    k = aux["router_logits"].argmax(-1)
+    expected = k if variant == "res_moe" else (k > 0).long()  # DEA: experts 1..k; top-1: expert k alone
+    assert torch.equal(aux["active_experts"].long(), expected)
+    assert len(set(k.tolist())) == 3, "the random router should pick every count somewhere"
+
+
+def test_the_speed_aware_router_learns_the_speed_tertiles():
+    """On a synthetic batch whose targets carry the reference speed, PPO updates with FARM's
+    router loss make the router name each sample's speed tertile well above chance (1/3)."""
+    _, moe = _pair()
+    moe.freeze_base()
+    g = torch.Generator().manual_seed(0)
+    direction = torch.randn(433, generator=g)
+
+    def batch(n, seed):
+        gen = torch.Generator().manual_seed(seed)
+        obs = {k: torch.randn(n, *v, generator=gen) * 0.3 for k, v in SHAPES.items()}
+        speed = torch.rand(n, generator=gen) * 3
+        obs["targets"] += speed[:, None, None] * direction
+        return obs, speed
+
+    def storage(seed, n=64, horizon=4):
+        s = RolloutStorage(horizon, n, SHAPES, 69, torch.device("cpu"))
+        for t in range(horizon):
+            obs, speed = batch(n, 100 * seed + t)
+            s.add_observation(obs, speed)
+            actions, logp, value, _ = moe.act(obs, generator=g)
+            s.add_transition(actions, logp, value, torch.zeros(n), torch.zeros(n, dtype=torch.bool),
+                             torch.zeros(n, dtype=torch.bool))  # fmt: skip
+        return s
+
+    ppo = PPO(moe, PPOConfig(epochs=2, minibatches=2, actor_lr=1e-3), torch.Generator().manual_seed(0), lambda_speed=1.0)
+    for seed in range(40):
+        stats = ppo.update(storage(seed), torch.zeros(64))
+    obs, speed = batch(600, 99999)
+    _, _, _, aux = moe.act(obs, deterministic=True)
+    accuracy = (aux["router_logits"].argmax(-1) == speed_labels(speed, 3)).float().mean()
+    assert accuracy > 0.6, f"router accuracy {float(accuracy):.2f} on held-out samples (chance 0.33)"
+    assert stats.router_accuracy > 0.6
 
 
 def test_full_moe_trains_the_base_too():

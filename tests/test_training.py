@@ -3,11 +3,11 @@
 import csv
 import json
 
-import numpy as np
 import pytest
 import torch
 
 from farm_warp import train as train_cli
+from farm_warp.policy.actor_critic import ActorCritic
 from farm_warp.training.checkpoint import CheckpointError, load_checkpoint, policy_from_checkpoint
 from farm_warp.training.config import make_config
 from farm_warp.training.runner import Trainer
@@ -22,23 +22,26 @@ def _tiny(stage="base", envs=4, horizon=8, **kw):
 
 
 @pytest.mark.slow
-def test_a_short_training_run_learns(embedded_library, tmp_path):
-    """40 PPO iterations on two clips: mean reward of the last 5 beats the first 5 by a margin."""
+def test_training_makes_the_evaluation_survive_longer(embedded_library, tmp_path):
+    """40 PPO iterations on the walk clip: the deterministic pass from the clip's first frame
+    (not the reward, not the length-biased rollout episodes) must survive far longer than the
+    same seed's untrained policy. Measured on CPU: 0.49 of the clip's frames before the first
+    0.5 m frame untrained, 0.86 within 40 iterations."""
     torch.set_num_threads(1)  # reproducible timing-independent run; the env uses the other core
-    cfg = make_config("base", "small", iterations=40, seed=0)
-    motions = embedded_library.select(["walk", "run"])
-    trainer = Trainer(cfg, motions, "cpu", tmp_path, progress=False)
-    rewards, mpjpe = [], []
-    for _ in range(cfg.iterations):
-        v = trainer.train_iteration()
-        rewards.append(v["train/reward"])
-        mpjpe.append(v["tracking/mpjpe_g_mm"])
-    first, last = np.mean(rewards[:5]), np.mean(rewards[-5:])
-    assert last > first + 0.03, f"no learning signal: reward {first:.3f} -> {last:.3f}"
-    assert np.mean(mpjpe[-5:]) < np.mean(mpjpe[:5]) - 10, "tracking error should drop"
-    lines = (tmp_path / "progress.csv").read_text().splitlines()
-    assert len(lines) == 41 and "reward/pos" in lines[0] and "perf/env_steps_per_s" in lines[0]
+    cfg = make_config("base", "small", num_envs=32, iterations=40, seed=0)
+    cfg.evaluation.every = 10
+    trainer = Trainer(cfg, embedded_library.select(["walk"]), "cpu", tmp_path, progress=False)
+    trainer.train()
+    rows = [r for r in csv.DictReader(open(tmp_path / "progress.csv")) if r["eval/success"]]
+    assert [r["iteration"] for r in rows] == ["0", "10", "20", "30", "40"]
+    survived = [float(r["eval/survived_frames"]) for r in rows]
+    error = [float(r["eval/mpjpe_g_all_mm"]) for r in rows]
+    assert max(survived[1:]) > survived[0] + 0.2, f"survived share {survived}: no learning"
+    assert min(error[1:]) < error[0] - 100, f"MPJPE_g (mm) {error}: no learning"
+    header = (tmp_path / "progress.csv").read_text().splitlines()[0]
+    assert "reward/pos" in header and "perf/env_steps_per_s" in header and "eval/mpjpe_g_all_mm" in header
     assert any(p.name.startswith("events") for p in (tmp_path / "tensorboard").iterdir())
+    assert (tmp_path / "checkpoints" / "best.pt").exists()
 
 
 def test_resume_continues_exactly(embedded_library, tmp_path):
@@ -58,7 +61,7 @@ def test_resume_continues_exactly(embedded_library, tmp_path):
         assert torch.equal(v, resumed.env.state_dict()[k]), k
     a_rows = list(csv.DictReader(open(tmp_path / "a" / "progress.csv")))
     b_rows = list(csv.DictReader(open(tmp_path / "b" / "progress.csv")))
-    assert [r["iteration"] for r in b_rows] == ["1", "2", "3", "4"]
+    assert [r["iteration"] for r in b_rows] == ["0", "1", "2", "3", "4"]  # row 0: the untrained policy
     for ra, rb in zip(a_rows, b_rows, strict=True):  # the same numbers, timings aside
         for key in ("train/reward", "loss/actor_loss", "loss/critic_loss", "episode/length"):
             assert ra[key] == rb[key], (ra["iteration"], key)
@@ -83,8 +86,9 @@ def test_checkpoints_are_safe_to_load_and_bad_ones_are_named(embedded_library, t
     assert not list((tmp_path / "checkpoints").glob(".*"))  # no temporary files left behind
     bad = tmp_path / "bad.pt"
     bad.write_bytes(path.read_bytes()[:1000])
-    with pytest.raises(CheckpointError, match="bad.pt: cannot be read"):
+    with pytest.raises(CheckpointError, match="bad.pt: is truncated or damaged") as e:
         load_checkpoint(bad)
+    assert "\n" not in str(e.value)
     torch.save({"weights": torch.zeros(3)}, tmp_path / "other.pt")
     with pytest.raises(CheckpointError, match="not a farm_warp checkpoint"):
         load_checkpoint(tmp_path / "other.pt")
@@ -99,8 +103,6 @@ def test_mine_then_farm_from_the_cli(embedded_library, tmp_path, capsys):
     report = json.loads((mine_dir / "mined_clips.json").read_text())
     assert report["speed"] == 1.25 and len(report["per_clip"]) == 15
     assert report["clips"], "an untrained base policy fails some clip at 1.25x"
-    mined = {r["name"] for r in report["per_clip"] if r["max_mpjpe_g_m"] > 0.5}
-    assert mined == set(report["clips"])
     assert train_cli.main(["--stage", "farm", "--base-checkpoint", str(base_dir), "--clips",
                            str(mine_dir / "mined_clips.json"), "--num-envs", "4", "--iterations", "2",
                            "--out", str(farm_dir), "--quiet"]) == 0  # fmt: skip
@@ -125,3 +127,81 @@ def test_cli_help_and_bad_input(tmp_path, capsys):
     assert "nowhere: no such file or folder" in capsys.readouterr().err
     assert train_cli.main(["--stage", "farm", "--quiet"]) == 2
     assert "--base-checkpoint" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, flag", [
+    (["--num-envs", "0"], "--num-envs"), (["--iterations", "0"], "--iterations"), (["--num-envs", "x"], "--num-envs"),
+    (["--target-success", "1.5"], "--target-success"), (["--time-limit", "-1"], "--time-limit"),
+    (["--speed", "0"], "--speed"), (["--eval-every", "-2"], "--eval-every"), (["--stop-after", "nan"], "--stop-after"),
+])  # fmt: skip
+def test_out_of_range_flags_exit_2_naming_the_flag(argv, flag, capsys):
+    with pytest.raises(SystemExit) as e:
+        train_cli.main(argv)
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert f"argument {flag}" in err, err
+
+
+def test_set_overrides_are_checked_by_name(capsys):
+    assert train_cli.main(["--set", "ppo.actr_lr=1", "--quiet"]) == 2
+    assert "ppo has no setting 'actr_lr'" in capsys.readouterr().err
+    assert train_cli.main(["--set", "env.num_envs=0", "--quiet"]) == 2
+    assert "num_envs" in capsys.readouterr().err
+
+
+def test_evaluate_and_data_reject_bad_numbers(capsys):
+    from farm_warp import data as data_cli
+    from farm_warp import evaluate as eval_cli
+
+    for main, argv, flag in ((eval_cli.main, ["--checkpoint", "x", "--speed", "-1"], "--speed"),
+                             (eval_cli.main, ["--checkpoint", "x", "--max-envs", "0"], "--max-envs"),
+                             (data_cli.main, ["play", "walk", "--speed", "0"], "--speed")):  # fmt: skip
+        with pytest.raises(SystemExit) as e:
+            main(argv)
+        assert e.value.code == 2 and f"argument {flag}" in capsys.readouterr().err
+
+
+class _ScriptedPolicy(ActorCritic):
+    """A real policy whose actions are fixed per env (env i plays clip i in an evaluation): with
+    residual targets, a = 0 replays the reference and a = 1 bends every joint by 1 rad, a fall."""
+
+    def __init__(self, shapes, bias: torch.Tensor):
+        from farm_warp.policy.config import small_policy
+
+        super().__init__(small_policy(), shapes, 69)
+        self.bias = bias
+
+    @torch.no_grad()
+    def act(self, obs, deterministic=False, generator=None):
+        n = obs["self"].shape[0]
+        actions = self.bias[:n, None].expand(n, 69).clone()
+        return actions, torch.zeros(n), torch.zeros(n), {}
+
+
+def test_mining_lists_exactly_the_clips_a_policy_fails(embedded_library, tmp_path):
+    """The mined list is the set of clips whose MPJPE_g exceeds 0.5 m, on a policy whose failures
+    are known in advance: it replays (short, calm) clips it tracks and collapses on the others."""
+    from farm_warp.env import EnvConfig
+    from farm_warp.motion.clip import Clip
+    from farm_warp.motion.library import MotionLibrary
+    from farm_warp.training.mining import mine_with_policy
+
+    names = ["walk", "punch", "kick", "getup_faceup", "jump", "crawl"]
+    collapse = {"punch", "jump", "crawl"}
+    clips = []
+    for name in names:
+        arrays = embedded_library.clip_arrays(embedded_library.names.index(name))
+        frames = 40 if name in collapse else 12  # a fall needs time; a replay stays close at first
+        part = {k: v[:frames].copy() for k, v in arrays.items()}
+        clips.append(Clip(name=name, source="test", root_pos=part["body_pos"][:, 0].copy(),
+                          root_quat=part["body_quat"][:, 0].copy(), **part))  # fmt: skip
+    motions = MotionLibrary.from_clips(clips, dataset="test")
+    cfg = EnvConfig(residual_actions=True)
+    cfg.sim.action_scale = 1.0
+    shapes = {"self": (358,), "targets": (15, 433), "terrain": (256,)}
+    policy = _ScriptedPolicy(shapes, torch.tensor([1.0 if n in collapse else 0.0 for n in names]))
+    report = mine_with_policy(policy, cfg, motions, "cpu", tmp_path / "mined.json", speed=1.25, progress=False)
+    assert set(report["clips"]) == collapse, report["per_clip"]
+    assert json.loads((tmp_path / "mined.json").read_text())["clips"] == report["clips"]
+    margins = {r["name"]: r["max_mpjpe_g_m"] for r in report["per_clip"]}
+    assert all(margins[n] > 0.6 for n in collapse) and all(margins[n] < 0.3 for n in set(names) - collapse), margins

@@ -78,6 +78,3 @@ def reward(body_pos, body_quat, body_lin_vel, body_ang_vel, ref_pos, ref_quat, r
     local = (body_pos - body_pos[:, :1]) - (ref_pos - ref_pos[:, :1])
     return terms.sum(1), terms, dist.mean(-1), local.norm(dim=-1).mean(-1), dist.amax(-1)
 
-
-def reference_speed(body_pos, next_ref_pos, speed, dt):
-    return (next_ref_pos - body_pos).norm(dim=-1).mean(-1) / dt * speed

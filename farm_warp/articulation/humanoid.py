@@ -12,7 +12,6 @@ is copied, and writing into them writes the simulation state (call
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -21,10 +20,11 @@ import warp as wp
 
 from farm_warp import skeleton as sk
 from farm_warp.articulation.config import SimConfig
+from farm_warp.assets import asset_dir
 from farm_warp.kernels import pd as pd_kernels
 from farm_warp.kernels import state as state_kernels
 
-ASSET = Path(__file__).resolve().parents[1] / "assets" / "smpl_humanoid.xml"
+ASSET = asset_dir() / "smpl_humanoid.xml"
 COORDS_PER_WORLD = 7 + sk.NUM_DOFS  # free joint (px py pz qx qy qz qw) + hinges
 DOFS_PER_WORLD = 6 + sk.NUM_DOFS
 
@@ -144,7 +144,8 @@ class HumanoidWorlds:
         self.kp = wp.array((dofs["stiffness"] * config.gain_scale).astype(np.float32), device=dev)
         self.kd = wp.array((dofs["damping"] * config.gain_scale).astype(np.float32), device=dev)
         self.effort_limit = wp.array(dofs["effort_limit"].astype(np.float32), device=dev)
-        self.action_offset = wp.full(sk.NUM_DOFS, config.action_offset, dtype=float, device=dev)
+        # Per world: the env may rewrite it every step (residual targets around the reference).
+        self._action_offset = wp.full((n, sk.NUM_DOFS), config.action_offset, dtype=float, device=dev)
         self.action_scale = wp.full(sk.NUM_DOFS, config.action_scale, dtype=float, device=dev)
 
         self._actions = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
@@ -200,6 +201,7 @@ class HumanoidWorlds:
         self.body_ang_vel = body_qd[..., 3:6]  # (N, 24, 3)
         self.root_lin_vel = lin[:, 0]  # origin velocity of the pelvis
         self.actions = wp.to_torch(self._actions)  # (N, 69): write actions here, then step()
+        self.action_offset = wp.to_torch(self._action_offset)  # (N, 69): q* = offset + scale * a
         self.joint_targets = wp.to_torch(self._targets)  # (N, 69) PD targets of the last step
         self.torques = wp.to_torch(self._torques)  # (N, 69) PD torques of the last substep
         self.power = wp.to_torch(self._power)  # (N,) mean over substeps of sum |tau * qd|, W
@@ -210,7 +212,7 @@ class HumanoidWorlds:
         wp.launch(
             pd_kernels.actions_to_targets,
             dim=(n, sk.NUM_DOFS),
-            inputs=[self._actions, self.action_offset, self.action_scale, COORDS_PER_WORLD, 7],
+            inputs=[self._actions, self._action_offset, self.action_scale, COORDS_PER_WORLD, 7],
             outputs=[self.control.joint_target_q, self._targets, self._power],
             device=dev,
         )

@@ -16,8 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from farm_warp import skeleton as sk
+from farm_warp.assets import checkout_asset_dir
 
-ASSET_PATH = Path(__file__).with_name("smpl_humanoid.xml")
+ASSET_PATH = checkout_asset_dir() / "smpl_humanoid.xml"
 
 # Solver settings written into <option>; SimConfig passes the same values to Newton.
 TIMESTEP = 1.0 / 120.0
@@ -102,7 +103,7 @@ def generate() -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--check", action="store_true", help="only compare the committed file with the generator")
-    parser.add_argument("--out", type=Path, default=ASSET_PATH, help="where to write (default: the package asset)")
+    parser.add_argument("--out", type=Path, default=ASSET_PATH, help="where to write (default: assets/smpl_humanoid.xml of the checkout)")
     args = parser.parse_args(argv)
     text = generate()
     if args.check:

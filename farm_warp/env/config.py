@@ -37,6 +37,10 @@ class EnvConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
     terrain: TerrainConfig = field(default_factory=TerrainConfig)
     future_frames: int = 15  # K target frames at t + k dt v, k = 1..K
+    # PD targets: False, q* = scale * a (absolute, MaskedMimic / ProtoMotions); True, residual
+    # around the reference: q* = q_ref(t + dt v) + (kd / kp) qd_ref + scale * a, so a = 0
+    # replays the clip with velocity tracking and the policy learns the corrections (DReCon).
+    residual_actions: bool = False
     # Frame-accelerated augmentation: v ~ U[speed_min, speed_max] per episode; fixed_speed overrides.
     speed_min: float = 1.0
     speed_max: float = 1.5

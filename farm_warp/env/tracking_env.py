@@ -26,6 +26,7 @@ from farm_warp.env.terrain import Terrain
 from farm_warp.kernels import episodes as ep
 from farm_warp.kernels import motion as motion_kernels
 from farm_warp.kernels import observations as obs_kernels
+from farm_warp.kernels import pd as pd_kernels
 from farm_warp.kernels import rewards as reward_kernels
 from farm_warp.kernels import terrain as terrain_kernels
 from farm_warp.motion.library import MotionLibrary
@@ -62,12 +63,8 @@ class TrackingEnv:
         self._anchor = wp.zeros(n, dtype=wp.vec2, device=dev)
         self._origin = wp.zeros(n, dtype=wp.vec3, device=dev)
         self._counter = wp.zeros(1, dtype=wp.int32, device=dev)
-        weights = lib.weights.astype(np.float64)
-        if not np.all(np.isfinite(weights)) or weights.min() < 0 or weights.sum() <= 0:
-            raise ValueError("motion sampling weights must be finite, >= 0 and not all zero")
-        cumulative = np.cumsum(weights / weights.sum())
-        cumulative[-1] = 1.0 + 1e-6  # u in [0, 1) always finds a clip
-        self._cumulative = wp.array(cumulative.astype(np.float32), dtype=float, device=dev)
+        self._cumulative = wp.zeros(lib.num_clips, dtype=float, device=dev)
+        self.set_clip_weights(lib.weights)
         self._duration = wp.array(lib.durations, dtype=float, device=dev)
 
         # Reference frames: now (reward, reset state) and K future targets (observations).
@@ -75,6 +72,9 @@ class TrackingEnv:
         self.targets = ReferenceSampler(lib, n, k, first_offset=1, dt=self.dt)
         self._ref_q = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
         self._ref_qd = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
+        # The reference at the end of the coming step (the residual targets' base).
+        self._next_q = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
+        self._next_qd = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
 
         # Outputs.
         terrain_dim = cfg.terrain.obs_points**2
@@ -88,7 +88,7 @@ class TrackingEnv:
         self._mpjpe_g = wp.zeros(n, dtype=float, device=dev)
         self._mpjpe_l = wp.zeros(n, dtype=float, device=dev)
         self._max_err = wp.zeros(n, dtype=float, device=dev)
-        self._ref_speed = wp.zeros(n, dtype=float, device=dev)
+        self._ref_body_speed = wp.zeros(n, dtype=float, device=dev)
         self._episode_length = wp.zeros(n, dtype=wp.int32, device=dev)
         self._reward_params = self._make_reward_params()
         self._measure_params = self._make_reward_params()
@@ -104,7 +104,7 @@ class TrackingEnv:
             "mpjpe_g": t(self._mpjpe_g),  # m, mean over bodies of |sim - ref| (global)
             "mpjpe_l": t(self._mpjpe_l),  # m, the same relative to the roots
             "max_body_error": t(self._max_err),  # m, what termination tests
-            "ref_speed": t(self._ref_speed),  # m/s, input of the router's speed labels
+            "ref_body_speed": t(self._ref_body_speed),  # m/s, the reference's mean body speed now (router labels)
             "reward_terms": t(self._terms),  # (N, 6): pos, rot, vel, ang_vel, root_height, power
             "episode_length": t(self._episode_length),  # steps of the episode that just ended (where done)
             "clip": t(self._clip),  # after the step (and any reset)
@@ -185,6 +185,19 @@ class TrackingEnv:
         self._sample_reference_joints()
         self._observe()
 
+    def set_clip_weights(self, weights) -> None:
+        """Relative probabilities of drawing each clip at an episode start (the library's weights
+        by default; training re-weights them toward the clips its evaluation fails)."""
+        weights = np.asarray(weights, dtype=np.float64)
+        if weights.shape != (self.motions.num_clips,):
+            raise ValueError(f"clip weights must have shape ({self.motions.num_clips},), got {weights.shape}")
+        if not np.all(np.isfinite(weights)) or weights.min() < 0 or weights.sum() <= 0:
+            raise ValueError("motion sampling weights must be finite, >= 0 and not all zero")
+        cumulative = np.cumsum(weights / weights.sum())
+        cumulative[-1] = 1.0 + 1e-6  # u in [0, 1) always finds a clip
+        # In place: a captured graph reads this memory.
+        wp.to_torch(self._cumulative).copy_(torch.as_tensor(cumulative, dtype=torch.float32))
+
     @property
     def observation_shapes(self) -> dict[str, tuple[int, ...]]:
         return {k: tuple(v.shape[1:]) for k, v in self.obs.items()}
@@ -216,6 +229,11 @@ class TrackingEnv:
     # ------------------------------------------------------------------ the step
     def _step_kernels(self) -> None:
         n, dev = self.num_envs, self.device
+        if self.config.residual_actions:
+            self._sample_reference_joints(lead=self.dt, q=self._next_q, qd=self._next_qd)
+            wp.launch(pd_kernels.reference_offset, dim=(n, sk.NUM_DOFS),
+                      inputs=[self._next_q, self._next_qd, self.art.kp, self.art.kd],
+                      outputs=[self.art._action_offset], device=dev)  # fmt: skip
         self.art._simulate()
         wp.launch(ep.advance_time, dim=n, inputs=[self._speed, self.dt], outputs=[self._time, self._step], device=dev)
         self._sample_now()
@@ -295,20 +313,22 @@ class TrackingEnv:
         wp.launch(terrain_kernels.terrain_observation, dim=(n, p, p),
                   inputs=[self.terrain.grid, body_q, sk.NUM_BODIES, p, self.config.terrain.obs_spacing],
                   outputs=[self._obs_terrain], device=dev)  # fmt: skip
-        wp.launch(obs_kernels.reference_speed, dim=n, inputs=[body_q, self.targets.pos, self._speed, self.dt],
-                  outputs=[self._ref_speed], device=dev)  # fmt: skip
+        wp.launch(obs_kernels.reference_body_speed, dim=n, inputs=[self.now.lin_vel], outputs=[self._ref_body_speed],
+                  device=dev)  # fmt: skip
 
     def _sample_now(self) -> None:
         self.now.sample(self._clip, self._time, self._speed)
 
-    def _sample_reference_joints(self) -> None:
+    def _sample_reference_joints(self, lead: float = 0.0, q: wp.array | None = None,
+                                 qd: wp.array | None = None) -> None:  # fmt: skip
+        """Reference hinge angles and velocities at t + lead v (default: now, into _ref_q / _ref_qd)."""
         lib = self.motions.wp
         wp.launch(
             motion_kernels.sample_joints,
             dim=(self.num_envs, sk.NUM_DOFS),
             inputs=[lib["clip_start"], lib["clip_frames"], lib["clip_fps"], lib["joint_q"], lib["joint_qd"],
-                    self._clip, self._time, self._speed],
-            outputs=[self._ref_q, self._ref_qd],
+                    self._clip, self._time, self._speed, lead],
+            outputs=[self._ref_q if q is None else q, self._ref_qd if qd is None else qd],
             device=self.device,
         )  # fmt: skip
 

@@ -37,34 +37,78 @@ def expert_usage_pies(summary: dict[str, dict], path: Path, title: str = "") -> 
     plt = _pyplot()
     fig, axes = plt.subplots(1, len(groups), figsize=(3.2 * len(groups), 3.4), squeeze=False)
     for ax, (group, share) in zip(axes[0], groups, strict=True):
-        labels = [f"{k} expert{'s' if k != 1 else ''}" for k in range(len(share))]
-        ax.pie(share, labels=labels, colors=EXPERT_COLOURS[: len(share)], autopct="%1.0f%%", startangle=90)
+        # Percentages inside the wedges (small ones left blank), names in one legend: no overlaps.
+        ax.pie(share, colors=EXPERT_COLOURS[: len(share)], startangle=90, pctdistance=0.7,
+               autopct=lambda pct: f"{pct:.0f}%" if pct >= 4 else "", wedgeprops={"linewidth": 1, "edgecolor": "white"})
         ax.set_title(group)
+    labels = [f"{k} expert{'s' if k != 1 else ''}" for k in range(len(groups[0][1]))]
+    fig.legend(labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
     fig.suptitle(title or "Frames by number of active experts")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
     return _save(fig, path)
 
 
 def mpjpe_timeline(result: ClipResult, path: Path, speed: float) -> Path:
-    """MPJPE_g per frame; the band underneath shows how many experts were active."""
+    """MPJPE_g per frame; for a mixture-of-experts policy a band underneath shows how many
+    experts were active (a base policy has none, so it gets no band)."""
     plt = _pyplot()
     err = 1000 * np.asarray(result.trace["mpjpe_g"])
-    experts = np.asarray(result.trace["experts"])
+    moe = result.expert_share is not None
     t = np.arange(1, len(err) + 1) / 30.0
-    fig, (ax, band) = plt.subplots(2, 1, figsize=(7, 3.6), sharex=True, gridspec_kw={"height_ratios": [5, 1]})
+    if moe:
+        fig, (ax, band) = plt.subplots(2, 1, figsize=(7, 3.6), sharex=True, gridspec_kw={"height_ratios": [5, 1]})
+    else:
+        fig, ax = plt.subplots(figsize=(7, 3.0))
     ax.plot(t, err, color="black", lw=1.2)
     ax.axhline(500, color="#c44e52", ls="--", lw=0.8, label="failure threshold (0.5 m)")
     ax.set_ylabel("MPJPE_g (mm)")
     ax.set_title(f"{result.name} at {speed:g}x ({'success' if result.success else 'failed'})")
     ax.legend(loc="upper left", fontsize=8)
     ax.grid(alpha=0.3)
-    from matplotlib.colors import ListedColormap
+    if moe:
+        from matplotlib.colors import ListedColormap
 
-    levels = max(int(experts.max()) + 1, 1)
-    band.imshow(experts[None], aspect="auto", cmap=ListedColormap(EXPERT_COLOURS[:levels]), vmin=-0.5,
-                vmax=levels - 0.5, extent=(t[0], t[-1], 0, 1))  # fmt: skip
-    band.set_yticks([])
-    band.set_xlabel("time (s)")
-    band.set_ylabel("experts", rotation=0, ha="right", va="center", fontsize=8)
+        experts = np.asarray(result.trace["experts"])
+        levels = len(result.expert_share)
+        band.imshow(experts[None], aspect="auto", cmap=ListedColormap(EXPERT_COLOURS[:levels]), vmin=-0.5,
+                    vmax=levels - 0.5, extent=(t[0], t[-1], 0, 1))  # fmt: skip
+        band.set_yticks([])
+        band.set_xlabel("time (s)")
+        band.set_ylabel("experts", rotation=0, ha="right", va="center", fontsize=8)
+    else:
+        ax.set_xlabel("time (s)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def learning_curves(runs: dict[str, Path], path: Path, title: str = "") -> Path | None:
+    """Evaluation success (and all-clip MPJPE_g) against training minutes and env-steps, one line
+    per run, read from the runs' progress.csv files (the rows that carry an evaluation)."""
+    import csv
+
+    curves = {}
+    for label, csv_path in runs.items():
+        with open(csv_path, newline="") as f:
+            rows = [r for r in csv.DictReader(f) if r.get("eval/success")]
+        if rows:
+            curves[label] = {k: np.array([float(r[k]) for r in rows])
+                             for k in ("time/train_min", "env_steps", "eval/success", "eval/mpjpe_g_all_mm")}
+    if not curves:
+        return None
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharey="row")
+    for label, c in curves.items():
+        for col, x in enumerate((c["time/train_min"], c["env_steps"] / 1e6)):
+            axes[0, col].plot(x, 100 * c["eval/success"], marker=".", label=label)
+            axes[1, col].plot(x, c["eval/mpjpe_g_all_mm"], marker=".", label=label)
+    axes[0, 0].set_ylabel("success (%)\n(MPJPE_g <= 0.5 m throughout)")
+    axes[1, 0].set_ylabel("MPJPE_g, all clips (mm)")
+    axes[1, 0].set_xlabel("training time (min)")
+    axes[1, 1].set_xlabel("env-steps (millions)")
+    axes[0, 0].set_ylim(-2, 102)
+    for ax in axes.flat:
+        ax.grid(alpha=0.3)
+    axes[0, 1].legend(loc="lower right", fontsize=8)
+    fig.suptitle(title or "Deterministic evaluation of every training clip during training")
     fig.tight_layout()
     return _save(fig, path)

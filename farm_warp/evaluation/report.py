@@ -1,9 +1,11 @@
 """Per-dataset summaries, FARM-style markdown tables, comparisons, per-clip CSVs.
 
-Success is the share of clips tracked to the end (global MPJPE never above 0.5 m, no
-fall). MPJPE_g, MPJPE_l, velocity and acceleration errors are means over the successful
-clips, as in PHC and FARM (a failed clip's error after losing track says little); the
-JSON summary also has them over all clips ("*_all").
+Success is the paper's: the share of clips whose global MPJPE never exceeds 0.5 m. Falls
+(pelvis on the ground while the reference's is not) are counted in their own column.
+MPJPE_g, MPJPE_l, velocity and acceleration errors are means over the successful clips, as
+in PHC and FARM (a failed clip's error after losing track says little); they are also given
+over all clips ("*_all"), labelled, so that a run where nothing succeeds still says something.
+Where no value exists (no successful clip) the JSON holds null, the tables "-".
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ def _mean(values: list[float]) -> float:
 def summarize_group(results: list[ClipResult]) -> dict:
     ok = [r for r in results if r.success]
     out = {"clips": len(results), "success_rate": 100.0 * len(ok) / max(len(results), 1),
-           "failures": len(results) - len(ok),
+           "failures": len(results) - len(ok), "falls": sum(r.fell for r in results),
            "mean_joint_speed": _mean([r.mean_joint_speed for r in results])}  # fmt: skip
     for m in METRICS:
         out[m] = _mean([getattr(r, m) for r in ok])
@@ -69,6 +71,16 @@ def markdown_table(summaries: dict[str, dict[str, dict]], speed: float) -> str:
             v = s[g]
             cells += [_fmt(v["success_rate"]), _fmt(v["mpjpe_g"]), _fmt(v["mpjpe_l"])]
         rows.append(f"| {label} | " + " | ".join(cells) + " |")
+    head = "| Method | " + " | ".join(f"{g} failed / fell | {g} MPJPE_g all | {g} MPJPE_l all" for g in groups) + " |"
+    rows += ["", "Every clip counted (failed ones too): failures (MPJPE_g > 0.5 m) / falls (pelvis on the "
+             "ground), and the all-clip means in mm.", "", head, sep]  # fmt: skip
+    for label in labels:
+        s = summaries[label]
+        cells = []
+        for g in groups:
+            v = s[g]
+            cells += [f"{v['failures']} / {v['falls']} of {v['clips']}", _fmt(v["mpjpe_g_all"]), _fmt(v["mpjpe_l_all"])]
+        rows.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(rows) + "\n"
 
 
@@ -80,7 +92,7 @@ def comparison(new: dict[str, dict], old: dict[str, dict]) -> dict[str, dict]:
         if group not in old:
             continue
         a, b = new[group], old[group]
-        row = {m: relative_change(a[m], b[m]) for m in ("success_rate", *METRICS)}
+        row = {m: relative_change(a[m], b[m]) for m in ("success_rate", *METRICS, "mpjpe_g_all", "mpjpe_l_all")}
         fail_new, fail_old = 100.0 - a["success_rate"], 100.0 - b["success_rate"]
         row["failure_rate_reduction"] = (fail_old - fail_new) / fail_old if fail_old > 0 else float("nan")
         out[group] = row
@@ -89,9 +101,11 @@ def comparison(new: dict[str, dict], old: dict[str, dict]) -> dict[str, dict]:
 
 def comparison_table(new_label: str, old_label: str, new: dict, old: dict) -> str:
     rel = comparison(new, old)
-    lines = [f"{new_label} vs {old_label}: value (relative change)", "",
-             "| Dataset | Succ ↑ | MPJPE_g ↓ | MPJPE_l ↓ | Vel err ↓ | Acc err ↓ | Failure-rate reduction |",
-             "|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+    lines = [f"{new_label} vs {old_label}: value (relative change). MPJPE, velocity and acceleration errors "
+             "over each run's successful clips (n/a where either has none); the last two over all clips.", "",
+             "| Dataset | Succ ↑ | MPJPE_g ↓ | MPJPE_l ↓ | Vel err ↓ | Acc err ↓ | Failure-rate reduction "
+             "| MPJPE_g all ↓ | MPJPE_l all ↓ |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
 
     def cell(group, m):
         r = rel[group][m]
@@ -100,7 +114,8 @@ def comparison_table(new_label: str, old_label: str, new: dict, old: dict) -> st
     for group in rel:
         reduction = rel[group]["failure_rate_reduction"]
         lines.append(f"| {group} | " + " | ".join(cell(group, m) for m in ("success_rate", *METRICS))
-                     + f" | {'-' if math.isnan(reduction) else f'{100 * reduction:.1f}%'} |")  # fmt: skip
+                     + f" | {'-' if math.isnan(reduction) else f'{100 * reduction:.1f}%'} | "
+                     + " | ".join(cell(group, m) for m in ("mpjpe_g_all", "mpjpe_l_all")) + " |")  # fmt: skip
     return "\n".join(lines) + "\n"
 
 
@@ -115,3 +130,17 @@ def write_clip_csv(results: list[ClipResult], path: Path) -> None:
             w.writerow([r.name, r.dataset, r.frames, int(r.success), int(r.fell), f"{r.max_mpjpe_g:.4f}",
                         f"{r.mpjpe_g:.2f}", f"{r.mpjpe_l:.2f}", f"{r.vel_error:.3f}", f"{r.acc_error:.3f}",
                         f"{r.mean_joint_speed:.4f}", share])  # fmt: skip
+
+
+def json_safe(x):
+    """NaN and inf (no value: e.g. the MPJPE of successful clips when none succeeded) as null, so
+    that the summary is valid JSON; numpy scalars as plain numbers."""
+    if isinstance(x, dict):
+        return {k: json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_safe(v) for v in x]
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x

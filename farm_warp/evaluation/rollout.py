@@ -1,20 +1,21 @@
 """Deterministic evaluation rollouts: every clip once from its first frame, one env per clip.
 
-Used by ``python -m farm_warp.evaluate`` and by the mining stage of training. A clip
-fails if its global MPJPE exceeds 0.5 m at any frame, or the humanoid falls (pelvis on
-the ground while the reference pelvis is not). Frames are env steps (1/30 s of playback);
-at speed v each covers v/30 s of the clip.
+Used by ``python -m farm_warp.evaluate``, by training's evaluation and by mining. A clip
+fails, as in the paper, if its global MPJPE exceeds 0.5 m at any frame. Falls (the pelvis
+on the ground while the reference pelvis is not) are reported beside it, not counted in it.
+Frames are env steps (1/30 s of playback); at speed v each covers v/30 s of the clip.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 import torch
 
 from farm_warp.env import EnvConfig, TrackingEnv
-from farm_warp.evaluation.metrics import acceleration_error, velocity_error
+from farm_warp.evaluation.metrics import acceleration_error, mpjpe_global, mpjpe_local, velocity_error
 from farm_warp.motion.library import MotionLibrary
 from farm_warp.motion.stats import frame_joint_speed
 from farm_warp.policy.actor_critic import ActorCritic
@@ -34,16 +35,80 @@ class ClipResult:
     name: str
     dataset: str
     frames: int
-    success: bool
-    fell: bool
+    success: bool  # the paper's rule: global MPJPE never above 0.5 m
+    fell: bool  # the pelvis reached the ground while the reference's did not (reported separately)
     max_mpjpe_g: float  # m
     mpjpe_g: float  # mm, mean over bodies and frames
     mpjpe_l: float  # mm
     vel_error: float  # mm/frame
     acc_error: float  # mm/frame^2
     mean_joint_speed: float  # m/s of the reference as played (x speed)
+    survived_frames: int  # frames before global MPJPE first exceeded 0.5 m (= frames on success)
     expert_share: list[float] | None = None  # fraction of frames with 0, 1, ..., E active experts
     trace: dict[str, np.ndarray] = field(default_factory=dict)  # per-frame series of recorded clips
+
+
+# Contact buffers of the evaluation env. Training terminates a fall within steps; evaluation plays
+# a failed clip to its end, and a humanoid crumpled on the ground touches itself and the ground
+# at up to ~170 points, ~680 constraint rows in one world (measured with random targets, 16
+# worlds x 150 steps): far beyond training's 64 / 256, which only lying clips need (33 / 45).
+# Larger buffers change nothing where training's do not overflow.
+EVAL_NCONMAX = 256
+EVAL_NJMAX = 1024
+
+
+def evaluation_env_config(base: EnvConfig, num_envs: int, speed: float) -> EnvConfig:
+    """The training env's physics, observations and action mapping, with evaluation's episode
+    rules: a fixed speed, flat ground, no termination or automatic resets."""
+    sim = dataclasses.replace(base.sim, nconmax=max(base.sim.nconmax, EVAL_NCONMAX),
+                              njmax=max(base.sim.njmax, EVAL_NJMAX))  # fmt: skip
+    return EnvConfig(
+        num_envs=num_envs, sim=sim, reward=base.reward, future_frames=base.future_frames,
+        residual_actions=base.residual_actions,
+        terrain=type(base.terrain)(obs_points=base.terrain.obs_points, obs_spacing=base.terrain.obs_spacing),
+        fixed_speed=speed, termination_distance=None, auto_reset=False, check_actions=False,
+        reset_height_offset=0.0, max_episode_steps=10**9,
+    )  # fmt: skip
+
+
+class ClipEvaluator:
+    """Plays every clip of ``motions`` once from its first frame with deterministic actions.
+
+    The env is built once (a few seconds on CPU) and reused by every :meth:`run`, so training
+    can evaluate every N iterations. ``max_envs`` clips run in parallel; more are chunked."""
+
+    def __init__(self, motions: MotionLibrary, device: str, env_config: EnvConfig | None = None,
+                 max_envs: int = 1024):  # fmt: skip
+        self.motions = motions
+        self.num_envs = min(motions.num_clips, max_envs)
+        self.env = TrackingEnv(evaluation_env_config(env_config or EnvConfig(), self.num_envs, 1.0), motions, device)
+
+    def run(self, policy: ActorCritic | None, speed: float = 1.0, record: set[str] | None = None,
+            progress: bool = False) -> list[ClipResult]:  # fmt: skip
+        """``policy=None`` replays the reference itself (the simulated state is set onto it each
+        frame, no physics): every clip should then succeed with zero error."""
+        if not (speed > 0 and np.isfinite(speed)):
+            raise ValueError(f"evaluation speed must be positive, got {speed}")
+        env, n_clips = self.env, self.motions.num_clips
+        if policy is not None and env.observation_shapes != policy.obs_shapes:
+            raise ObservationMismatch(f"the policy expects observations {policy.obs_shapes}, the env produces "
+                                      f"{env.observation_shapes}")  # fmt: skip
+        was_training = policy.training if policy is not None else False
+        if policy is not None:
+            policy.eval()
+        results: list[ClipResult] = []
+        n = self.num_envs
+        chunks = [list(range(s, min(s + n, n_clips))) for s in range(0, n_clips, n)]
+        bar = progress_bar(total=n_clips, desc=f"evaluating at {speed:g}x", unit="clip", disable=not progress)
+        try:
+            for chunk in chunks:
+                results += _run_chunk(env, policy, self.motions, chunk, speed, record or set())
+                bar.update(len(chunk))
+        finally:
+            bar.close()
+            if policy is not None:
+                policy.train(was_training)
+        return results
 
 
 def evaluate_clips(policy: ActorCritic | None, motions: MotionLibrary, device: str, speed: float = 1.0,
@@ -51,37 +116,13 @@ def evaluate_clips(policy: ActorCritic | None, motions: MotionLibrary, device: s
                    env_config: EnvConfig | None = None) -> list[ClipResult]:  # fmt: skip
     """Run ``policy`` deterministically on every clip of ``motions`` at playback ``speed``.
 
-    ``policy=None`` replays the reference itself (the simulated state is set onto it each
-    frame, no physics): every clip should then succeed with zero error.
-
     ``record``: clip names whose per-frame series (MPJPE, active experts, simulated and
     reference body positions) are kept in ``ClipResult.trace`` for plots and USD export."""
-    record = record or set()
-    n_clips = motions.num_clips
-    n_envs = min(n_clips, max_envs)
-    base = env_config or EnvConfig()
-    cfg = EnvConfig(
-        num_envs=n_envs, sim=base.sim, reward=base.reward, future_frames=base.future_frames,
-        terrain=type(base.terrain)(obs_points=base.terrain.obs_points, obs_spacing=base.terrain.obs_spacing),
-        fixed_speed=speed, termination_distance=None, auto_reset=False, check_actions=False,
-        reset_height_offset=0.0, max_episode_steps=10**9,
-    )  # fmt: skip
-    env = TrackingEnv(cfg, motions, device)
-    if policy is not None:
-        if env.observation_shapes != policy.obs_shapes:
-            raise ObservationMismatch(f"the policy expects observations {policy.obs_shapes}, the env produces "
-                                      f"{env.observation_shapes}")  # fmt: skip
-        policy.eval()
-    results: list[ClipResult] = []
-    chunks = [list(range(s, min(s + n_envs, n_clips))) for s in range(0, n_clips, n_envs)]
-    bar = progress_bar(total=n_clips, desc=f"evaluating at {speed:g}x", unit="clip", disable=not progress)
-    for chunk in chunks:
-        results += _run_chunk(env, policy, motions, chunk, speed, record)
-        bar.update(len(chunk))
-    bar.close()
-    return results
+    evaluator = ClipEvaluator(motions, device, env_config, max_envs)
+    return evaluator.run(policy, speed, record, progress)
 
 
+@torch.no_grad()
 def _run_chunk(env: TrackingEnv, policy: ActorCritic | None, motions: MotionLibrary, chunk: list[int], speed: float,
                record: set[str]) -> list[ClipResult]:  # fmt: skip
     n = env.num_envs
@@ -94,6 +135,8 @@ def _run_chunk(env: TrackingEnv, policy: ActorCritic | None, motions: MotionLibr
     experts = policy.cfg.moe.num_experts + 1 if policy is not None and policy.is_moe else 0
     acc = {k: torch.zeros(n, device=dev) for k in ("g", "l", "vel", "acc", "max", "n_vel", "n_acc")}
     fell = torch.zeros(n, dtype=torch.bool, device=dev)
+    survived = torch.zeros(n, dtype=torch.long, device=dev)
+    failing = torch.zeros(n, dtype=torch.bool, device=dev)
     usage = torch.zeros(n, max(experts, 1), device=dev)
     sim_hist = [env.art.body_pos.clone()]
     ref_hist = [env.now.torch["pos"][:, 0].clone()]
@@ -110,9 +153,12 @@ def _run_chunk(env: TrackingEnv, policy: ActorCritic | None, motions: MotionLibr
             obs, _, _, _, info = env.step(actions)
         live = (steps >= t).float()
         sim, ref = env.art.body_pos.clone(), env.now.torch["pos"][:, 0].clone()
-        acc["g"] += info["mpjpe_g"] * live
-        acc["l"] += info["mpjpe_l"] * live
-        acc["max"] = torch.maximum(acc["max"], info["mpjpe_g"] * live)
+        g, l = mpjpe_global(sim, ref), mpjpe_local(sim, ref)  # the metrics module's definitions, per env
+        acc["g"] += g * live
+        acc["l"] += l * live
+        acc["max"] = torch.maximum(acc["max"], g * live)
+        failing |= g > FAIL_MPJPE
+        survived += ((live > 0) & ~failing).long()
         fell |= (live > 0) & (sim[:, 0, 2] < FALL_PELVIS) & (ref[:, 0, 2] > REF_UPRIGHT)
         acc["vel"] += velocity_error(torch.stack([sim_hist[-1], sim]), torch.stack([ref_hist[-1], ref]))[0] * live
         acc["n_vel"] += live
@@ -126,7 +172,7 @@ def _run_chunk(env: TrackingEnv, policy: ActorCritic | None, motions: MotionLibr
             usage.scatter_add_(1, aux["active_experts"].long()[:, None], live[:, None])
         for i, tr in traces.items():
             if steps[i] >= t:
-                tr["mpjpe_g"].append(float(info["mpjpe_g"][i]))
+                tr["mpjpe_g"].append(float(g[i]))
                 tr["experts"].append(int(aux["active_experts"][i]) if experts else 0)
                 tr["sim_pos"].append(sim[i].cpu())
                 tr["ref_pos"].append(ref[i].cpu())
@@ -145,11 +191,12 @@ def _run_chunk(env: TrackingEnv, policy: ActorCritic | None, motions: MotionLibr
                      for k, v in traces[i].items()}  # fmt: skip
         out.append(ClipResult(
             name=info_c.name, dataset=info_c.dataset, frames=int(steps[i]),
-            success=bool(max_g <= FAIL_MPJPE and not fell[i]), fell=bool(fell[i]), max_mpjpe_g=max_g,
+            success=bool(max_g <= FAIL_MPJPE), fell=bool(fell[i]), max_mpjpe_g=max_g,
             mpjpe_g=1000 * float(acc["g"][i]) / f, mpjpe_l=1000 * float(acc["l"][i]) / f,
             vel_error=1000 * float(acc["vel"][i]) / max(float(acc["n_vel"][i]), 1.0),
             acc_error=1000 * float(acc["acc"][i]) / max(float(acc["n_acc"][i]), 1.0),
             mean_joint_speed=float(frame_joint_speed(motions, c).mean()) * speed,
+            survived_frames=int(survived[i]),
             expert_share=share, trace=trace,
         ))  # fmt: skip
     return out

@@ -81,15 +81,17 @@ def sample_joints(
     env_clip: wp.array[wp.int32],
     env_time: wp.array[float],
     env_speed: wp.array[float],
+    lead: float,
     out_q: wp.array2d[float],
     out_qd: wp.array2d[float],
 ):
-    """Hinge angles (lerp) and velocities (lerp x v) at each env's time: one thread per (env, dof)."""
+    """Hinge angles (lerp) and velocities (lerp x v) at each env's time t + lead * v (lead in
+    seconds of playback, clamped to the clip): one thread per (env, dof)."""
     i, j = wp.tid()
     c = env_clip[i]
     n = clip_frames[c]
     fps = clip_fps[c]
-    t = wp.clamp(env_time[i], 0.0, float(n - 1) / fps)
+    t = wp.clamp(env_time[i] + lead * env_speed[i], 0.0, float(n - 1) / fps)
     f = frame_position(n, fps, t)
     f0 = lower_frame(n, f)
     a = f - float(f0)

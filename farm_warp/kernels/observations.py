@@ -106,16 +106,11 @@ def target_observation(
 
 
 @wp.kernel
-def reference_speed(
-    body_q: wp.array[wp.transform],
-    next_pos: wp.array3d[wp.vec3],
-    env_speed: wp.array[float],
-    dt: float,
-    speed: wp.array[float],
-):
-    """FARM's speed label input: mean over bodies of |ref_pos(t+1) - sim_pos(t)| / dt, times v."""
+def reference_body_speed(ref_lin_vel: wp.array3d[wp.vec3], speed: wp.array[float]):
+    """FARM's speed label input: the reference's mean body linear speed at the current frame, m/s
+    (the sampled velocities already include the playback speed v)."""
     i = wp.tid()
     total = float(0.0)
     for b in range(NUM_BODIES):
-        total += wp.length(next_pos[i, 0, b] - wp.transform_get_translation(body_q[i * NUM_BODIES + b]))
-    speed[i] = total / float(NUM_BODIES) / dt * env_speed[i]
+        total += wp.length(ref_lin_vel[i, 0, b])
+    speed[i] = total / float(NUM_BODIES)

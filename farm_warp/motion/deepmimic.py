@@ -25,11 +25,12 @@ import numpy as np
 import torch
 
 from farm_warp import skeleton as sk
+from farm_warp.assets import asset_dir
 from farm_warp.motion import rotations as rot
 from farm_warp.motion.clip import FPS, Clip, MotionFileError, check_finite, continuous_hinge_angles, make_clip, resample
 from farm_warp.motion.fk import forward_kinematics, lowest_point
 
-DATA_DIR = Path(__file__).resolve().parents[1] / "assets" / "deepmimic"
+DATA_DIR = asset_dir() / "deepmimic"
 CLIP_NAMES = (
     "walk", "run", "jump", "kick", "punch", "spin", "spinkick", "backflip", "cartwheel",
     "roll", "crawl", "dance_a", "dance_b", "getup_faceup", "getup_facedown",

@@ -41,18 +41,23 @@ class PolicyConfig:
 
     token_dim: int = 512
     encoder_hidden: tuple[int, ...] = (256, 256)  # self and target MLPs: obs -> 256 -> 256 -> token
-    terrain_hidden: tuple[int, ...] = (256,)
+    terrain_hidden: tuple[int, ...] = (256, 256)  # FARM: two hidden layers of 256
     layers: int = 4
     heads: int = 4
     feedforward: int = 1024
     output_hidden: tuple[int, ...] = (1024, 1024, 1024)
     log_std: float = -2.9  # fixed exploration noise
+    # Scales the output layer's initial weights (and zeroes its bias): near 0 the untrained
+    # policy outputs a ~ 0, the reference replay with residual targets; 1 is torch's default.
+    head_init_scale: float = 1.0
     critic_hidden: tuple[int, ...] = (1024, 1024, 1024, 1024)
     moe: MoEConfig = field(default_factory=MoEConfig)
 
     def validate(self) -> None:
         if self.token_dim % self.heads:
             raise ValueError(f"token_dim {self.token_dim} must be divisible by heads {self.heads}")
+        if self.head_init_scale < 0:
+            raise ValueError(f"PolicyConfig.head_init_scale must be >= 0, got {self.head_init_scale}")
         if self.moe.num_experts < 1:
             raise ValueError("MoEConfig.num_experts must be >= 1")
 
@@ -76,4 +81,19 @@ def small_policy() -> PolicyConfig:
     )
 
 
-POLICY_PRESETS = {"paper": paper_policy, "small": small_policy}
+def fast_policy() -> PolicyConfig:
+    """Between the two: wide enough for many clips, cheap enough for many iterations per minute."""
+    return PolicyConfig(
+        token_dim=128,
+        encoder_hidden=(256,),
+        terrain_hidden=(128,),
+        layers=2,
+        heads=4,
+        feedforward=256,
+        output_hidden=(512, 512),
+        critic_hidden=(256, 256, 256),  # its first layer sees all 7k inputs: it dominates the size
+        moe=MoEConfig(router_hidden=128),
+    )
+
+
+POLICY_PRESETS = {"paper": paper_policy, "fast": fast_policy, "small": small_policy}

@@ -91,19 +91,25 @@ class ResidualMoETracker(nn.Module):
         for expert in self.experts:
             expert.transformer.load_state_dict(self.base.transformer.state_dict(), strict=True)
 
-    def forward(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
+    def forward(self, obs: dict[str, torch.Tensor], dense: bool = False) -> tuple[torch.Tensor, dict]:
+        """``dense``: every expert runs on every row and inactive ones are masked out: the same
+        actions with static shapes (ONNX export, graph capture), at the cost of the skipped work."""
         tokens, z = self.base.encode(obs)
         logits = self.router(torch.cat([tokens[:, 0], tokens[:, 1]], dim=-1))
         p = torch.softmax(logits.float(), dim=-1)
         active, weights = self.assign(p)
         delta = torch.zeros_like(z)
         for i, expert in enumerate(self.experts):
+            if dense:
+                delta = delta + expert(tokens) * (weights[:, i] * active[:, i].to(weights.dtype))[:, None].to(z.dtype)
+                continue
             rows = active[:, i].nonzero().flatten()
             if rows.numel() == 0:
                 continue  # no sample needs this expert: skip its transformer entirely
             out = expert(tokens[rows]) * weights[rows, i, None].to(z.dtype)
             delta = delta.index_add(0, rows, out)
-        return self.base.decode(z + delta), {"router_logits": logits, "active_experts": active.sum(-1)}
+        mean, aux = self.base.decode(z + delta)
+        return mean, {**aux, "router_logits": logits, "active_experts": active.sum(-1)}
 
 
 class BaseWeightsError(ValueError):

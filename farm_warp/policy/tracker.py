@@ -79,15 +79,21 @@ class FCTracker(nn.Module):
         self.tokenizer = Tokenizer(cfg, self_dim, target_dim, num_targets, terrain_dim)
         self.transformer = Transformer(cfg)
         self.head = mlp(cfg.token_dim, cfg.output_hidden, action_dim)
+        if cfg.head_init_scale != 1.0:
+            with torch.no_grad():
+                self.head[-1].weight.mul_(cfg.head_init_scale)
+                self.head[-1].bias.zero_()
 
     def encode(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         """Input tokens z_in and the transformer's token 0, z."""
         tokens = self.tokenizer(obs)
         return tokens, self.transformer(tokens)[:, 0]
 
-    def decode(self, z: torch.Tensor) -> torch.Tensor:
-        return torch.tanh(self.head(z))
+    def decode(self, z: torch.Tensor) -> tuple[torch.Tensor, dict]:
+        """Action means tanh(head(z)), and the pre-tanh values (for the bounds loss)."""
+        pre = self.head(z)
+        return torch.tanh(pre), {"pre_tanh": pre}
 
     def forward(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
         _, z = self.encode(obs)
-        return self.decode(z), {}
+        return self.decode(z)

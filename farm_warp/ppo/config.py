@@ -15,6 +15,7 @@ class PPOConfig:
     clip: float = 0.2
     value_clip: float = 0.2  # in normalised value units
     max_grad_norm: float = 1.0
+    bounds_loss_coef: float = 0.0  # penalty on pre-tanh action means beyond +-1 (ProtoMotions: 10)
     actor_lr: float = 2e-5  # base training (FARM fine-tuning: 1e-5)
     critic_lr: float = 1e-4  # base training (FARM fine-tuning: 5e-5)
     bf16: bool = False  # autocast the networks in bf16 on CUDA

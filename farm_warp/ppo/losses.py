@@ -53,5 +53,12 @@ def router_loss(logits: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
     return F.cross_entropy(logits.float(), labels)
 
 
+def bounds_loss(pre_tanh: torch.Tensor, bound: float = 1.0) -> torch.Tensor:
+    """ProtoMotions' bounds loss: squared excess of the pre-tanh means beyond +-bound (keeps
+    tanh out of saturation, where the means stop responding to gradients)."""
+    pre = pre_tanh.float()
+    return ((pre - bound).clamp_min(0).pow(2) + (pre + bound).clamp_max(0).pow(2)).sum(-1).mean()
+
+
 def normalize_advantages(advantages: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
     return (advantages - advantages.mean()) / (advantages.std() + eps)

@@ -12,7 +12,7 @@ from farm_warp.policy.moe import speed_labels
 from farm_warp.ppo import losses
 from farm_warp.ppo.config import PPOConfig
 from farm_warp.ppo.storage import RolloutStorage
-from farm_warp.training.distributed import SINGLE, Dist
+from farm_warp.utils.distributed import SINGLE, Dist
 
 
 @dataclass
@@ -43,8 +43,9 @@ class PPO:
         if policy.log_std.device.type == "cuda":
             torch.backends.cuda.matmul.allow_tf32 = cfg.tf32
             torch.backends.cudnn.allow_tf32 = cfg.tf32
-        self.actor_opt = torch.optim.Adam(self.actor_params, lr=cfg.actor_lr)
-        self.critic_opt = torch.optim.Adam(self.critic_params, lr=cfg.critic_lr)
+        fused = policy.log_std.device.type == "cuda"  # one kernel per step for all parameters
+        self.actor_opt = torch.optim.Adam(self.actor_params, lr=cfg.actor_lr, fused=fused)
+        self.critic_opt = torch.optim.Adam(self.critic_params, lr=cfg.critic_lr, fused=fused)
 
     def autocast(self):
         device = self.policy.log_std.device
@@ -66,10 +67,11 @@ class PPO:
         old_v_n = policy.value_norm(storage.values).flatten()
         obs = storage.flat_obs()
         actions, old_logp = storage.flat("actions"), storage.flat("log_probs")
-        speed = storage.flat("ref_speed")
+        speed = storage.flat("ref_body_speed")
         total = adv.shape[0]
         size = max(total // cfg.minibatches, 1)
-        sums = {k: 0.0 for k in UpdateStats.__dataclass_fields__ if k != "advantage_std"}
+        names = [k for k in UpdateStats.__dataclass_fields__ if k != "advantage_std"]
+        sums = torch.zeros(len(names), dtype=torch.float64, device=adv.device)  # on device: no syncs in the loop
         count = 0
         for _ in range(cfg.epochs):
             order = torch.randperm(total, device=adv.device, generator=self.generator)
@@ -88,6 +90,8 @@ class PPO:
                     labels = speed_labels(speed[idx], logits.shape[-1])
                     r_loss = losses.router_loss(logits, labels)
                     r_acc = (logits.argmax(-1) == labels).float().mean()
+                if cfg.bounds_loss_coef > 0:
+                    actor_loss = actor_loss + cfg.bounds_loss_coef * losses.bounds_loss(aux["pre_tanh"])
                 c_loss = losses.value_loss(value, old_v_n[idx], ret_n[idx], cfg.value_clip)
                 self.actor_opt.zero_grad(set_to_none=True)
                 self.critic_opt.zero_grad(set_to_none=True)
@@ -99,13 +103,10 @@ class PPO:
                 self.critic_opt.step()
                 with torch.no_grad():
                     kl = (old_logp[idx] - logp).mean()
-                for k, v in (("actor_loss", actor_loss), ("critic_loss", c_loss), ("router_loss", r_loss),
-                             ("router_accuracy", r_acc), ("clip_fraction", clip_frac), ("approx_kl", kl)):  # fmt: skip
-                    sums[k] += float(v.detach())
+                    sums += torch.stack([actor_loss, c_loss, r_loss, r_acc, clip_frac, kl]).detach().double()
                 count += 1
-        means = torch.tensor([v / count for v in sums.values()], dtype=torch.float64, device=adv.device)
-        means = self.dist.all_reduce_sum(means) / self.dist.world_size
-        return UpdateStats(**dict(zip(sums, means.tolist(), strict=True)), advantage_std=float(advantages.std()))
+        means = self.dist.all_reduce_sum(sums / count) / self.dist.world_size
+        return UpdateStats(**dict(zip(names, means.tolist(), strict=True)), advantage_std=float(advantages.std()))
 
     def _normalized_advantages(self, advantages: torch.Tensor) -> torch.Tensor:
         if not self.dist.enabled:

@@ -17,15 +17,15 @@ class RolloutStorage:
         self.rewards = z()
         self.dones = z()  # episode ended after this step (terminated or truncated)
         self.truncated = z()
-        self.ref_speed = z()  # the router's speed-label input, per observation
+        self.ref_body_speed = z()  # the reference's mean body speed (m/s), the router's label input
         self.horizon = t
         self.step = 0
 
-    def add_observation(self, obs: dict[str, torch.Tensor], ref_speed: torch.Tensor) -> None:
+    def add_observation(self, obs: dict[str, torch.Tensor], ref_body_speed: torch.Tensor) -> None:
         """Record the observation an action is about to be taken from (before the env overwrites it)."""
         for k, v in obs.items():
             self.obs[k][self.step].copy_(v)
-        self.ref_speed[self.step].copy_(ref_speed)
+        self.ref_body_speed[self.step].copy_(ref_body_speed)
 
     def add_transition(self, actions, log_probs, values, rewards, terminated, truncated) -> None:
         t = self.step

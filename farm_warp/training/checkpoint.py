@@ -7,6 +7,7 @@ counts, every RNG state, the env's state, the training config and the motion man
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import torch
@@ -38,9 +39,11 @@ def load_checkpoint(path: str | Path) -> dict:
     if not path.exists():
         raise CheckpointError(path, "no such checkpoint")
     try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():  # torch's own notes on foreign files; the error below says it
+            warnings.simplefilter("ignore")
+            ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # truncated file, foreign pickle, not a torch file
-        raise CheckpointError(path, f"cannot be read as a farm_warp checkpoint ({type(e).__name__}: {e})") from None
+        raise CheckpointError(path, _unreadable(path, e)) from None
     if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
         got = ckpt.get("format") if isinstance(ckpt, dict) else type(ckpt).__name__
         raise CheckpointError(path, f"not a farm_warp checkpoint (format {got!r}, expected {FORMAT!r})")
@@ -49,6 +52,31 @@ def load_checkpoint(path: str | Path) -> dict:
             raise CheckpointError(path, f"incomplete checkpoint: no '{key}'")
     ckpt["path"] = str(path)
     return ckpt
+
+
+def _unreadable(path: Path, error: Exception) -> str:
+    """One line saying what the file is instead, without torch's multi-line text."""
+    import zipfile
+
+    expected = "expected a .pt checkpoint written by farm_warp.train or farm_warp.export"
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = z.namelist()
+    except (zipfile.BadZipFile, OSError):
+        names = None
+    if names is not None and names and all(n.endswith(".npy") for n in names):
+        return f"is a numpy .npz archive (a motion file?), not a checkpoint; {expected}"
+    with open(path, "rb") as f:
+        head = f.read(4)
+    if head == b"PK\x03\x04" and names is None:
+        return f"is truncated or damaged (an incomplete zip archive); {expected}"
+    if names is None and head[:1] == b"\x80":
+        return f"is a plain pickle, which is never loaded (untrusted code); {expected}"
+    if names is None:
+        return f"is not a torch file (neither a zip archive nor a pickle); {expected}"
+    kind = type(error).__name__
+    first = str(error).strip().splitlines()[0][:160] if str(error).strip() else ""
+    return f"cannot be read as a checkpoint ({kind}: {first}); {expected}"
 
 
 def checkpoint_config(ckpt: dict) -> TrainConfig:
@@ -70,3 +98,28 @@ def policy_from_checkpoint(ckpt: dict, device: str | torch.device) -> ActorCriti
     except ValueError as e:
         raise CheckpointError(ckpt.get("path", "checkpoint"), str(e)) from None
     return policy.to(device)
+
+
+# What a weights-only file keeps: enough to evaluate, mine, fine-tune from, and report.
+WEIGHTS_KEYS = ("config", "obs_shapes", "action_dim", "is_moe", "motion_specs", "motion_manifest", "iteration",
+                "env_steps", "train_seconds", "eval", "base_checkpoint")  # fmt: skip
+
+
+def weights_only(ckpt: dict, half: bool = True) -> dict:
+    """A checkpoint without optimiser, RNG and env state (not resumable; loadable by evaluate and
+    as --base-checkpoint). ``half``: float32 weights stored as float16 (the normalisers' counts
+    and statistics stay float32 / float64, where the precision matters)."""
+    policy = {}
+    for k, v in ckpt["policy"].items():
+        keep = not half or v.dtype != torch.float32 or k.startswith(("obs_norm.", "value_norm."))
+        policy[k] = v if keep else v.half()
+    out = {k: ckpt[k] for k in WEIGHTS_KEYS if k in ckpt}
+    out.update({"format": FORMAT, "policy": policy, "weights_only": True})
+    return out
+
+
+def save_weights(ckpt: dict, path: str | Path, half: bool = True) -> Path:
+    path = Path(path)
+    with atomic_path(path, suffix=".pt") as tmp:
+        torch.save(weights_only(ckpt, half), tmp)
+    return path

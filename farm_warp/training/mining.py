@@ -19,11 +19,18 @@ def mine(ckpt: dict, motions: MotionLibrary, device: str, out_path: Path, speed:
     global MPJPE exceeds ``threshold`` at any frame. Writes and returns the clip list."""
     policy = policy_from_checkpoint(ckpt, device)
     cfg = checkpoint_config(ckpt)
-    results = evaluate_clips(policy, motions, device, speed=speed, progress=progress, env_config=cfg.env)
+    return mine_with_policy(policy, cfg.env, motions, device, out_path, speed, threshold, progress,
+                            source=ckpt.get("path"))  # fmt: skip
+
+
+def mine_with_policy(policy, env_config, motions: MotionLibrary, device: str, out_path: Path, speed: float = 1.25,
+                     threshold: float = FAIL_MPJPE, progress: bool = True, source: str | None = None) -> dict:  # fmt: skip
+    """:func:`mine` for a policy in hand, evaluated in envs built like ``env_config``."""
+    results = evaluate_clips(policy, motions, device, speed=speed, progress=progress, env_config=env_config)
     failed = [r for r in results if r.max_mpjpe_g > threshold]
     report = {
         "format": MINED_FORMAT,
-        "checkpoint": ckpt.get("path"),
+        "checkpoint": source,
         "speed": speed,
         "threshold_m": threshold,
         "clips": [r.name for r in failed],

@@ -16,9 +16,10 @@ from farm_warp.policy.actor_critic import ActorCritic
 from farm_warp.ppo import PPO, RolloutStorage
 from farm_warp.training.checkpoint import CheckpointError, save_checkpoint
 from farm_warp.training.config import TrainConfig
-from farm_warp.training.distributed import SINGLE, Dist
 from farm_warp.training.logger import RunLogger
+from farm_warp.training.monitor import score
 from farm_warp.utils.configs import to_dict
+from farm_warp.utils.distributed import SINGLE, Dist
 from farm_warp.utils.progress import progress_bar
 
 REWARD_TERMS = ("pos", "rot", "vel", "ang_vel", "root_height", "power")
@@ -59,6 +60,22 @@ class Trainer:
         self.episode_return = torch.zeros(n, device=self.device)
         self.iteration = 0
         self.env_steps = 0
+        self.train_seconds = 0.0  # wall time of iterations and evaluations, carried over resumes
+        self.clip_weights = self.env.motions.weights.astype("float64")
+        self.best_score: tuple[float, float] | None = None
+        self._new_best = False  # the last evaluation beat every earlier one: save() writes best.pt
+        self.last_eval: dict[str, float] = {}
+        self.last_eval_iteration = -1
+        self.target_reached = False
+        self.stop_reason: str | None = None
+        self._end: tuple | None = None  # (last iteration, start time, seconds allowed) while train() runs
+        self.monitor = None
+        if cfg.evaluation.every and dist.is_main:
+            from farm_warp.evaluation.rollout import ClipEvaluator
+            from farm_warp.training.monitor import TrainingMonitor
+
+            self.monitor = TrainingMonitor(cfg.evaluation, ClipEvaluator(self.env.motions, device, cfg.env),
+                                           self.env.motions.weights)  # fmt: skip
         if resume is not None:
             self._restore(resume)
         self.obs = self.env.obs
@@ -68,26 +85,55 @@ class Trainer:
             self.logger = RunLogger(self.out_dir, resume=resume is not None)
 
     # ------------------------------------------------------------------ the loop
-    def train(self, iterations: int | None = None) -> dict[str, float]:
+    def train(self, iterations: int | None = None, stop_after_s: float | None = None) -> dict[str, float]:
+        """Train to ``iterations`` (default: the config's), the target success rate, the config's
+        time limit, or ``stop_after_s`` seconds of this call, whichever comes first; the reason
+        is left in ``stop_reason`` (None when the iterations ran out). The last iteration always
+        carries an evaluation of the final policy."""
         last = iterations or self.cfg.iterations
-        bar = progress_bar(total=last, desc=f"{self.cfg.stage} training", unit="it", disable=not self.progress)
-        bar.update(self.iteration)
+        self._end = (last, time.perf_counter(), stop_after_s)
+        bar = progress_bar(total=last, initial=self.iteration, desc=f"{self.cfg.stage} training", unit="it",
+                           disable=not self.progress)  # fmt: skip
         values: dict[str, float] = {}
         try:
-            while self.iteration < last:
+            if self.iteration == 0 and self.cfg.evaluation.every:
+                self._evaluate_and_log()  # the untrained policy: where the learning curve starts
+            while self.iteration < last and self.stop_reason is None:
                 values = self.train_iteration()
-                bar.set_postfix({"env-steps/s": f"{values['perf/env_steps_per_s']:.0f}",
-                                 "reward": f"{values['train/reward']:.3f}",
-                                 "success": f"{values['episode/success']:.2f}",
-                                 "ep_len": f"{values['episode/length']:.1f}"})  # fmt: skip
+                bar.set_postfix(self._postfix(values))
                 bar.update(1)
-                if self.iteration % self.cfg.checkpoint_every == 0 or self.iteration == last:
+                finished = self.stop_reason is not None or self.iteration == last
+                if self.iteration % self.cfg.checkpoint_every == 0 or finished or self._new_best:
                     self.save()
         finally:
             bar.close()
+            self._end = None
             if self.logger is not None:
                 self.logger.close()
-        return values
+        return {**self.last_eval, **values}
+
+    def _check_stop(self) -> None:
+        """Inside train(): set ``stop_reason`` when this iteration is the last one."""
+        if self._end is None:
+            return
+        last, started, stop_after_s = self._end
+        limit = self.cfg.time_limit_min
+        if self.target_reached:
+            self.stop_reason = f"target success {self.cfg.evaluation.target_success:g} reached"
+        elif limit is not None and self.train_seconds >= 60.0 * limit:
+            self.stop_reason = f"time limit of {limit:g} min reached"
+        elif stop_after_s is not None and time.perf_counter() - started >= stop_after_s:
+            self.stop_reason = f"stopped after {stop_after_s / 60:.1f} min (resume to continue)"
+
+    def _postfix(self, values: dict[str, float]) -> dict[str, str]:
+        post = {"env-steps/s": f"{values['perf/env_steps_per_s']:.0f}", "reward": f"{values['train/reward']:.3f}"}
+        if self.last_eval:  # the deterministic pass is the headline; rollout episodes are length-biased
+            post["eval success"] = f"{self.last_eval['eval/success']:.2f}"
+            post["eval MPJPE_g"] = f"{self.last_eval['eval/mpjpe_g_all_mm']:.0f}mm"
+            post["eval survived"] = f"{self.last_eval['eval/survived_frames']:.2f}"
+        else:
+            post["ep_len"] = f"{values['episode/length']:.1f}"
+        return post
 
     def train_iteration(self) -> dict[str, float]:
         t0 = time.perf_counter()
@@ -109,9 +155,57 @@ class Trainer:
         values = {**stats, **{f"loss/{k}" if "loss" in k else f"ppo/{k}": v for k, v in update.as_dict().items()}}
         values.update({"perf/env_steps_per_s": steps / (t2 - t0), "perf/rollout_s": t1 - t0, "perf/update_s": t2 - t1,
                        "env_steps": float(self.env_steps)})  # fmt: skip
+        self.train_seconds += t2 - t0
+        every = self.cfg.evaluation.every
+        if every and self.iteration % every == 0:
+            values.update(self._evaluate())
+        self._check_stop()
+        final = self._end is not None and (self.stop_reason is not None or self.iteration == self._end[0])
+        if every and final and self.last_eval_iteration != self.iteration:
+            # The final policy's numbers, not a stale pass. It leaves the sampling weights alone, so
+            # that a run cut into segments samples exactly the episodes of an uncut one.
+            values.update(self._evaluate(reweight=False))
+        values["time/train_min"] = self.train_seconds / 60.0
         if self.logger is not None:
             self.logger.log(self.iteration, values)
         return values
+
+    # ------------------------------------------------------------------ evaluation
+    def _evaluate(self, reweight: bool = True) -> dict[str, float]:
+        """The deterministic pass (rank 0), then every rank's clip weights and the stop decision."""
+        t0 = time.perf_counter()
+        self.last_eval_iteration = self.iteration
+        values: dict[str, float] = {}
+        n = self.env.motions.num_clips
+        # Rank 0's decisions, shared by every rank (all of them must take part in the next save).
+        shared = torch.zeros(n + 2, dtype=torch.float64, device=self.device)
+        if self.monitor is not None:
+            values = self.monitor.evaluate(self.policy)
+            self.last_eval = values
+            target = self.cfg.evaluation.target_success
+            shared[:n] = torch.as_tensor(self.monitor.clip_weights())
+            shared[n] = float(target is not None and values["eval/success"] >= target - 1e-9)
+            if self.best_score is None or score(values) > self.best_score:
+                self.best_score = score(values)
+                shared[n + 1] = 1.0
+        shared = self.dist.all_reduce_sum(shared)
+        if reweight and self.cfg.evaluation.reweight_clips:
+            self.clip_weights = shared[:n].cpu().numpy()
+            self.env.set_clip_weights(self.clip_weights)
+        self.target_reached = bool(shared[n] > 0)
+        self._new_best = bool(shared[n + 1] > 0)
+        self.train_seconds += time.perf_counter() - t0
+        values["eval/seconds"] = time.perf_counter() - t0
+        return values
+
+    def _evaluate_and_log(self) -> None:
+        """The evaluation before the first iteration, logged as row 0 (and saved as the best so far)."""
+        values = self._evaluate()
+        values.update({"env_steps": float(self.env_steps), "time/train_min": self.train_seconds / 60.0})
+        if self.logger is not None:
+            self.logger.log(self.iteration, values)
+        if self._new_best:
+            self.save()
 
     @torch.no_grad()
     def rollout(self) -> dict[str, float]:
@@ -128,7 +222,7 @@ class Trainer:
         return_sum = torch.zeros((), device=dev)
         obs = self.obs
         for _ in range(self.cfg.ppo.horizon):
-            storage.add_observation(obs, env.info["ref_speed"])
+            storage.add_observation(obs, env.info["ref_body_speed"])
             with self.ppo.autocast():
                 actions, log_prob, value, aux = policy.act(obs, generator=self.generator)
             raw_value = policy.value_norm.denormalize(value)
@@ -177,6 +271,7 @@ class Trainer:
         per_rank = {"env": self.env.state_dict(), "generator": self.generator.get_state(),
                     "episode_return": self.episode_return.cpu()}  # fmt: skip
         ranks = self.dist.gather_to_main(per_rank)
+        new_best, self._new_best = self._new_best, False  # on every rank: they decide saves together
         if not self.dist.is_main:
             return None
         payload = {
@@ -193,14 +288,24 @@ class Trainer:
             "motion_specs": self.motion_specs,
             "motion_manifest": self.manifest,
             "base_checkpoint": self.base_checkpoint_path,
+            "train_seconds": self.train_seconds,
+            "clip_weights": torch.as_tensor(self.clip_weights),
+            "best_score": list(self.best_score) if self.best_score is not None else None,
+            "eval": dict(self.last_eval),
         }
         ckpt_dir = self.out_dir / "checkpoints"
-        path = save_checkpoint(ckpt_dir / f"iter_{self.iteration:06d}.pt", payload)
-        save_checkpoint(ckpt_dir / "latest.pt", payload)
+        path = save_checkpoint(ckpt_dir / "latest.pt", payload)
+        if self.cfg.keep_checkpoints and self.iteration % self.cfg.checkpoint_every == 0:
+            save_checkpoint(ckpt_dir / f"iter_{self.iteration:06d}.pt", payload)
+        if new_best:
+            save_checkpoint(ckpt_dir / "best.pt", payload)
         return path
 
     def _restore(self, ckpt: dict) -> None:
         where = ckpt.get("path", "checkpoint")
+        if ckpt.get("weights_only"):
+            raise CheckpointError(where, "holds weights only (no optimiser or env state): evaluate it, or start "
+                                         "a run from it with --base-checkpoint; --resume needs a training checkpoint")  # fmt: skip
         if [(m["name"], m["sha256_16"]) for m in ckpt.get("motion_manifest", [])] != \
                 [(m["name"], m["sha256_16"]) for m in self.manifest]:  # fmt: skip
             raise CheckpointError(where, "was trained on other motions than the ones given now (the motion "
@@ -213,6 +318,12 @@ class Trainer:
         self.ppo.load_state_dict(ckpt["ppo"])
         self.iteration = int(ckpt["iteration"])
         self.env_steps = int(ckpt["env_steps"])
+        self.train_seconds = float(ckpt.get("train_seconds", 0.0))
+        self.last_eval = dict(ckpt.get("eval") or {})
+        self.best_score = tuple(ckpt["best_score"]) if ckpt.get("best_score") is not None else None
+        if "clip_weights" in ckpt:
+            self.clip_weights = ckpt["clip_weights"].double().numpy()
+            self.env.set_clip_weights(self.clip_weights)
         torch.set_rng_state(ckpt["rng"]["torch"])
         ranks = ckpt["ranks"]
         if len(ranks) == self.dist.world_size:  # the same number of processes: continue exactly

@@ -46,3 +46,63 @@ def _convert(tp, value, where: str):
         (arg,) = typing.get_args(tp) or (Any,)
         return [_convert(arg, v, where) for v in value]
     return value
+
+
+def apply_overrides(cfg: Any, overrides: list[str], flag: str = "--set") -> None:
+    """Apply ``section.field=value`` strings to a nested dataclass config, strictly.
+
+    Values are parsed by the field's type (int, float, bool, str, Literal choices, optional
+    ``none``, tuples as comma lists); an unknown name or a bad value is an error naming it."""
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"{flag} {item!r}: expected KEY=VALUE, e.g. {flag} ppo.actor_lr=3e-4")
+        obj, parts = cfg, key.split(".")
+        for i, name in enumerate(parts):
+            if not dataclasses.is_dataclass(obj):
+                raise ValueError(f"{flag} {key}: {'.'.join(parts[:i])} is a value, not a section")
+            fields = {f.name for f in dataclasses.fields(obj)}
+            if name not in fields:
+                where = ".".join(parts[:i]) or "the config"
+                raise ValueError(f"{flag} {key}: {where} has no setting {name!r} (it has: {', '.join(sorted(fields))})")
+            if i < len(parts) - 1:
+                obj = getattr(obj, name)
+        hint = typing.get_type_hints(type(obj))[parts[-1]]
+        if dataclasses.is_dataclass(hint):
+            raise ValueError(f"{flag} {key}: is a section; set one of its fields")
+        try:
+            value = _parse(hint, raw.strip())
+        except ValueError as e:
+            raise ValueError(f"{flag} {key}={raw}: {e}") from None
+        setattr(obj, parts[-1], value)
+
+
+def _parse(tp, raw: str):
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if raw.lower() in ("none", "null") and type(None) in typing.get_args(tp):
+            return None
+        return _parse(args[0], raw)
+    if origin is typing.Literal:
+        choices = typing.get_args(tp)
+        if raw not in [str(c) for c in choices]:
+            raise ValueError(f"choose from {', '.join(map(str, choices))}")
+        return next(c for c in choices if str(c) == raw)
+    if origin is tuple:
+        (arg, *_rest) = typing.get_args(tp) or (str,)
+        return tuple(_parse(arg, v.strip()) for v in raw.split(",") if v.strip())
+    if tp is bool:
+        if raw.lower() in ("1", "true", "yes", "on"):
+            return True
+        if raw.lower() in ("0", "false", "no", "off"):
+            return False
+        raise ValueError("expected true or false")
+    if tp in (int, float):
+        try:
+            return tp(raw)
+        except ValueError:
+            raise ValueError(f"expected {'an integer' if tp is int else 'a number'}") from None
+    if tp is str:
+        return raw
+    raise ValueError(f"settings of type {tp} cannot be set from the command line")

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import sys
+import time
 from typing import Iterable, TypeVar
 
 from tqdm import tqdm
@@ -11,6 +13,26 @@ T = TypeVar("T")
 
 
 def progress_bar(iterable: Iterable[T] | None = None, *, desc: str = "", unit: str = "it", total: int | None = None,
-                 disable: bool = False) -> tqdm:  # fmt: skip
-    return tqdm(iterable, desc=desc, unit=unit, total=total, disable=disable, file=sys.stderr, dynamic_ncols=True,
-                smoothing=0.1)  # fmt: skip
+                 initial: int = 0, disable: bool = False) -> tqdm:  # fmt: skip
+    """``initial``: work already done (a resumed run), counted as done but not in the rate."""
+    return tqdm(iterable, desc=desc, unit=unit, total=total, initial=initial, disable=disable, file=sys.stderr,
+                dynamic_ncols=True, smoothing=0.1)  # fmt: skip
+
+
+@contextlib.contextmanager
+def announce_build(what: str, device: str, enabled: bool = True):
+    """Say what the silent minutes are: Warp compiles the env's kernels the first time they run
+    on a machine (the MuJoCo Warp stack: about 2 min on a 2-core CPU, 1-2 min on a GPU) and
+    caches them (WARP_CACHE_PATH), so later runs start in seconds."""
+    if not enabled:
+        yield
+        return
+    import warp as wp
+
+    wp.init()  # sets the cache folder (idempotent)
+    cache = wp.config.kernel_cache_dir
+    print(f"building {what} on {device} (the first run on a machine compiles the Warp kernels: a few minutes "
+          f"on a CPU, once; cached in {cache})...", file=sys.stderr, flush=True)  # fmt: skip
+    start = time.perf_counter()
+    yield
+    print(f"ready after {time.perf_counter() - start:.0f} s", file=sys.stderr, flush=True)

@@ -14,7 +14,7 @@ from pathlib import Path
 import torch
 
 from farm_warp import quiet_warp
-from farm_warp.training.distributed import init_from_env, shutdown
+from farm_warp.utils.distributed import init_from_env, shutdown
 
 SHAPES = {"self": (358,), "targets": (15, 433), "terrain": (256,)}
 
@@ -68,7 +68,7 @@ def half(storage, last_values, rank: int, world: int):
     from farm_warp.ppo import RolloutStorage
 
     part = RolloutStorage(storage.horizon, n, SHAPES, 69, torch.device("cpu"))
-    for name in ("actions", "log_probs", "values", "rewards", "dones", "truncated", "ref_speed"):
+    for name in ("actions", "log_probs", "values", "rewards", "dones", "truncated", "ref_body_speed"):
         getattr(part, name).copy_(getattr(storage, name)[:, cols])
     for k in part.obs:
         part.obs[k].copy_(storage.obs[k][:, cols])

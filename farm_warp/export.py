@@ -1,0 +1,60 @@
+"""Export a trained policy for sharing or deployment.
+
+  python -m farm_warp.export --checkpoint runs/base --weights checkpoints/base.pt
+        weights only (float16 by default): no optimiser or env state, a fraction of the size;
+        loadable by evaluate, by --stage mine and by --stage farm as --base-checkpoint.
+  python -m farm_warp.export --checkpoint runs/farm --onnx policy.onnx
+        the actor for deployment (base or FARM): raw observations in, deterministic actions out,
+        the observation normalisation folded in, a mixture of experts as dense masked experts
+        (static shapes). The model's metadata says how actions become PD targets.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from farm_warp.training.checkpoint import CheckpointError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m farm_warp.export", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p.add_argument("--checkpoint", required=True, metavar="CKPT", help="checkpoint file or run directory")
+    p.add_argument("--weights", metavar="OUT.pt", help="write a weights-only checkpoint here")
+    p.add_argument("--fp32", action="store_true", help="keep float32 weights (default: float16)")
+    p.add_argument("--onnx", metavar="OUT.onnx", help="write the actor as an ONNX model here")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = build_parser()
+    args = p.parse_args(argv)
+    if not (args.weights or args.onnx):
+        p.error("nothing to export: give --weights OUT.pt and/or --onnx OUT.onnx")
+    from farm_warp import quiet_warp
+    from farm_warp.training.checkpoint import checkpoint_config, load_checkpoint, policy_from_checkpoint, save_weights
+
+    quiet_warp()
+    try:
+        ckpt = load_checkpoint(args.checkpoint)
+        written = []
+        if args.weights:
+            written.append(save_weights(ckpt, Path(args.weights), half=not args.fp32))
+        if args.onnx:
+            from farm_warp.policy.onnx_export import deployment_metadata, export_onnx
+
+            policy = policy_from_checkpoint(ckpt, "cpu").float()
+            meta = deployment_metadata(checkpoint_config(ckpt), policy.obs_shapes, policy.is_moe)
+            written.append(export_onnx(policy, Path(args.onnx), meta))
+    except (CheckpointError, ValueError, OSError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    for path in written:
+        print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB, iteration {ckpt.get('iteration')})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

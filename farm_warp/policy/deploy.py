@@ -1,0 +1,40 @@
+"""The actor as deployed: raw observations in, deterministic actions out.
+
+The observation normalisers are folded in (their statistics become constants), the critic
+and the exploration noise are dropped, and a mixture of experts runs densely (every expert
+on every row, masked by the dynamic expert assignment) so that the graph has static shapes.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+from torch import nn
+
+from farm_warp.policy.actor_critic import OBS_KEYS, ActorCritic
+
+
+class DeployedActor(nn.Module):
+    def __init__(self, policy: ActorCritic):
+        super().__init__()
+        self.is_moe = policy.is_moe
+        self.actor = copy.deepcopy(policy.actor).eval()
+        for key in OBS_KEYS:
+            norm = policy.obs_norm[key]
+            self.register_buffer(f"{key}_mean", norm.mean.detach().clone())
+            self.register_buffer(f"{key}_inv_std", torch.rsqrt(norm.var.detach() + norm.eps))
+        self.clip = policy.obs_norm[OBS_KEYS[0]].clip
+
+    def _normalize(self, key: str, x: torch.Tensor) -> torch.Tensor:
+        return ((x - getattr(self, f"{key}_mean")) * getattr(self, f"{key}_inv_std")).clamp(-self.clip, self.clip)
+
+    def forward(self, self_obs: torch.Tensor, targets: torch.Tensor, terrain: torch.Tensor):
+        """(B, 358), (B, K, 433), (B, P*P) -> actions (B, 69) in [-1, 1] (and, for a mixture of
+        experts, the number of active experts per row, (B,) int64)."""
+        obs = {"self": self._normalize("self", self_obs), "targets": self._normalize("targets", targets),
+               "terrain": self._normalize("terrain", terrain)}  # fmt: skip
+        if self.is_moe:
+            mean, aux = self.actor(obs, dense=True)
+            return mean, aux["active_experts"].long()
+        return self.actor(obs)[0]

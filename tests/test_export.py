@@ -1,0 +1,82 @@
+"""Export: weights-only checkpoints, and the ONNX actor matching torch's deterministic actions."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from farm_warp import export as export_cli
+from farm_warp.policy.actor_critic import ActorCritic
+from farm_warp.policy.config import small_policy
+from farm_warp.policy.onnx_export import export_onnx
+from farm_warp.training.checkpoint import CheckpointError, load_checkpoint, policy_from_checkpoint
+from farm_warp.training.config import make_config
+from farm_warp.training.runner import Trainer
+
+SHAPES = {"self": (358,), "targets": (15, 433), "terrain": (256,)}
+
+
+def _obs(n, seed):
+    g = torch.Generator().manual_seed(seed)
+    return {k: torch.randn(n, *s, generator=g) * 2 + 0.5 for k, s in SHAPES.items()}
+
+
+def _trained_looking(moe: bool) -> ActorCritic:
+    """A policy whose normalisers and experts are not at their initial values (those would hide
+    a normalisation left out, or experts that never run)."""
+    torch.manual_seed(0)
+    policy = ActorCritic(small_policy(), SHAPES, 69, moe=moe).eval()
+    policy.update_normalizers(_obs(64, 1))
+    if moe:
+        with torch.no_grad():
+            for expert in policy.actor.experts:
+                expert.proj.weight.normal_(0, 0.3)
+            policy.actor.router[-1].weight.normal_(0, 2.0)
+    return policy
+
+
+def _run_onnx(path, obs):
+    ort = pytest.importorskip("onnxruntime", reason="onnxruntime (in the test extras) runs the exported model")
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    return session.run(None, {k: v.numpy() for k, v in obs.items()})
+
+
+@pytest.mark.parametrize("moe", [False, True], ids=["base", "farm"])
+def test_onnx_actor_matches_torch_deterministic_actions(tmp_path, moe):
+    policy = _trained_looking(moe)
+    path = export_onnx(policy, tmp_path / "policy.onnx", {"note": "test"})
+    for n, seed in ((3, 2), (17, 3)):  # the batch dimension is dynamic
+        obs = _obs(n, seed)
+        expected, _, _, aux = policy.act(obs, deterministic=True)
+        outputs = _run_onnx(path, obs)
+        np.testing.assert_allclose(outputs[0], expected.numpy(), atol=1e-5, rtol=0)
+        if moe:
+            active = aux["active_experts"].numpy()
+            assert np.array_equal(outputs[1], active)
+            assert len(set(active.tolist())) > 1, "the test batch should exercise several expert counts"
+
+
+def test_export_cli_weights_and_onnx(embedded_library, tmp_path, capsys):
+    cfg = make_config("base", "small", num_envs=2, iterations=1)
+    cfg.ppo.horizon = 4
+    cfg.evaluation.every = 0
+    run = tmp_path / "run"
+    Trainer(cfg, embedded_library.select(["walk"]), "cpu", run, progress=False).train()
+    weights, onnx_path = tmp_path / "w.pt", tmp_path / "p.onnx"
+    assert export_cli.main(["--checkpoint", str(run), "--weights", str(weights), "--onnx", str(onnx_path)]) == 0
+    full, small = load_checkpoint(run), load_checkpoint(weights)
+    assert small["weights_only"] and "ppo" not in small and "ranks" not in small
+    assert weights.stat().st_size < 0.5 * (run / "checkpoints" / "latest.pt").stat().st_size
+    a, b = policy_from_checkpoint(full, "cpu"), policy_from_checkpoint(small, "cpu")
+    obs = _obs(4, 5)
+    torch.testing.assert_close(a.act(obs, deterministic=True)[0], b.act(obs, deterministic=True)[0], atol=2e-3,
+                               rtol=0)  # float16 weights  # fmt: skip
+    import onnx
+
+    meta = json.loads({p.key: p.value for p in onnx.load(str(onnx_path)).metadata_props}["farm_warp"])
+    assert meta["residual_actions"] is True and meta["action_scale"] == 1.0 and len(meta["kp"]) == 69
+    with pytest.raises(CheckpointError, match="weights only"):
+        Trainer(cfg, embedded_library.select(["walk"]), "cpu", tmp_path / "again", resume=small, progress=False)
+    assert export_cli.main(["--checkpoint", str(tmp_path / "missing.pt"), "--onnx", str(onnx_path)]) == 2
+    assert "no such checkpoint" in capsys.readouterr().err
