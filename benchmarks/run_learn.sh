@@ -6,7 +6,8 @@
 #   bash benchmarks/run_learn.sh asap [MIN]    ASAP video_walk_level1 alone: target 100%, 5 min budget
 #   bash benchmarks/run_learn.sh all46 [MIN]   embedded + ASAP (46 clips): target 90%, 20 min budget
 #
-# MIN caps this segment's minutes (default: the whole budget). A run continues from
+# MIN caps this segment's minutes (default: the whole budget). INIT=CKPT starts a new run from
+# that checkpoint's policy (its training minutes count toward the budget). A run continues from
 # runs/learn_<case> when it holds a checkpoint (same machine), else from the parts of one a
 # previous call brought back and the next one carried in ($CARRY/<case>_latest.pt.part*,
 # with $CARRY/<case>_progress.csv); else it starts fresh. Out: <case>.jsonl (bench_learn's
@@ -35,7 +36,11 @@ if [ ! -f "$run/checkpoints/latest.pt" ] && ls "$carry/${case_name}_latest.pt.pa
   echo "== reassembled $run/checkpoints/latest.pt from $carry"
 fi
 resume=()
-[ -f "$run/checkpoints/latest.pt" ] && resume=(--resume)
+if [ -f "$run/checkpoints/latest.pt" ]; then
+  resume=(--resume)
+elif [ -n "${INIT:-}" ]; then  # a new run from a policy, e.g. INIT=checkpoints/base_fast.pt: its minutes count
+  resume=(--init-from "$INIT")
+fi
 stop=()
 [ -n "$segment" ] && stop=(--stop-after "$segment")
 start=$(date +%s)

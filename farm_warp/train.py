@@ -69,6 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--keep-checkpoints", action="store_true",
                    help="keep a checkpoint every few iterations (default: only latest.pt and best.pt)")
     p.add_argument("--resume", metavar="CKPT", help="checkpoint file or run directory to continue exactly")
+    p.add_argument("--init-from", metavar="CKPT",
+                   help="start a new run from a checkpoint's policy (e.g. checkpoints/base_fast.pt) with fresh "
+                        "optimisers and episodes, in its config; its iteration, env-step and minute counts go on")  # fmt: skip
     p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument("--base-checkpoint", metavar="CKPT", help="base policy for --stage mine and farm")
     p.add_argument("--variant", choices=VARIANTS, default="res_moe", help="FARM variant / ablation (default: res_moe)")
@@ -134,8 +137,18 @@ def run(args, dist, device: str | None) -> int:
     from farm_warp.training.runner import Trainer
 
     resume = load_checkpoint(args.resume) if args.resume else None
+    init = load_checkpoint(args.init_from) if args.init_from else None
+    if resume is not None and init is not None:
+        raise ValueError("give --resume (continue a run exactly) or --init-from (a new run from its policy), not both")
     base = None
-    if resume is not None:
+    if init is not None:
+        cfg = checkpoint_config(init)
+        if args.iterations:
+            cfg.iterations = args.iterations
+        if args.num_envs:
+            cfg.env.num_envs = args.num_envs
+        specs = args.motions or init.get("motion_specs") or None
+    elif resume is not None:
         cfg = checkpoint_config(resume)
         if args.iterations:
             cfg.iterations = args.iterations
@@ -175,7 +188,7 @@ def run(args, dist, device: str | None) -> int:
               f"{motions.num_clips} clips, {cfg.iterations} iterations -> {out}", file=sys.stderr)  # fmt: skip
     with announce_build(f"{cfg.env.num_envs} envs and the {cfg.preset} policy", device, enabled=dist.is_main):
         trainer = Trainer(cfg, motions, device, out, motion_specs=specs, base_checkpoint=base, resume=resume,
-                          progress=progress, dist=dist)  # fmt: skip
+                          progress=progress, dist=dist, init=init)  # fmt: skip
     values = trainer.train(stop_after_s=60.0 * args.stop_after if args.stop_after else None)
     if dist.is_main:
         ev = trainer.last_eval

@@ -205,3 +205,21 @@ def test_mining_lists_exactly_the_clips_a_policy_fails(embedded_library, tmp_pat
     assert json.loads((tmp_path / "mined.json").read_text())["clips"] == report["clips"]
     margins = {r["name"]: r["max_mpjpe_g_m"] for r in report["per_clip"]}
     assert all(margins[n] > 0.6 for n in collapse) and all(margins[n] < 0.3 for n in set(names) - collapse), margins
+
+
+def test_init_from_a_weights_file_starts_a_new_run_where_the_policy_left_off(tmp_path):
+    from farm_warp import export as export_cli
+
+    first, second = tmp_path / "first", tmp_path / "second"
+    common = ["--clips", "walk", "--num-envs", "2", "--set", "ppo.horizon=4", "--eval-every", "0", "--quiet"]
+    assert train_cli.main(["--iterations", "2", "--out", str(first), *common]) == 0
+    assert export_cli.main(["--checkpoint", str(first), "--weights", str(tmp_path / "w.pt"), "--fp32"]) == 0
+    weights = load_checkpoint(tmp_path / "w.pt")
+    assert train_cli.main(["--init-from", str(tmp_path / "w.pt"), "--iterations", "3", "--out", str(second),
+                           *common]) == 0  # fmt: skip
+    ckpt = load_checkpoint(second)
+    assert ckpt["iteration"] == 3 and ckpt["env_steps"] == weights["env_steps"] + 4 * 2
+    assert ckpt["train_seconds"] > weights["train_seconds"]
+    rows = list(csv.DictReader(open(second / "progress.csv")))
+    assert [r["iteration"] for r in rows] == ["3"]
+    assert train_cli.main(["--init-from", str(tmp_path / "w.pt"), "--resume", str(first), "--quiet"]) == 2

@@ -29,7 +29,8 @@ RANK_SEED_STRIDE = 1000  # rank r draws its action noise from seed + 1000 r
 class Trainer:
     def __init__(self, cfg: TrainConfig, motions: MotionLibrary, device: str, out_dir: str | Path,
                  motion_specs: list[str] | None = None, base_checkpoint: dict | None = None,
-                 resume: dict | None = None, progress: bool = True, dist: Dist = SINGLE):  # fmt: skip
+                 resume: dict | None = None, progress: bool = True, dist: Dist = SINGLE,
+                 init: dict | None = None):  # fmt: skip
         cfg.validate()
         self.cfg = cfg
         self.dist = dist
@@ -76,8 +77,11 @@ class Trainer:
 
             self.monitor = TrainingMonitor(cfg.evaluation, ClipEvaluator(self.env.motions, device, cfg.env),
                                            self.env.motions.weights)  # fmt: skip
+        self._fresh_run = resume is None  # a resumed run evaluated its start already
         if resume is not None:
             self._restore(resume)
+        elif init is not None:
+            self._init_from(init)
         self.obs = self.env.obs
         self.logger = None
         if dist.is_main:
@@ -96,8 +100,8 @@ class Trainer:
                            disable=not self.progress)  # fmt: skip
         values: dict[str, float] = {}
         try:
-            if self.iteration == 0 and self.cfg.evaluation.every:
-                self._evaluate_and_log()  # the untrained policy: where the learning curve starts
+            if self._fresh_run and self.cfg.evaluation.every and self.last_eval_iteration != self.iteration:
+                self._evaluate_and_log()  # the starting policy: where the learning curve starts
             while self.iteration < last and self.stop_reason is None:
                 values = self.train_iteration()
                 bar.set_postfix(self._postfix(values))
@@ -199,7 +203,8 @@ class Trainer:
         return values
 
     def _evaluate_and_log(self) -> None:
-        """The evaluation before the first iteration, logged as row 0 (and saved as the best so far)."""
+        """The evaluation before a new run's first iteration, logged as its own row (and saved as the
+        best so far)."""
         values = self._evaluate()
         values.update({"env_steps": float(self.env_steps), "time/train_min": self.train_seconds / 60.0})
         if self.logger is not None:
@@ -335,6 +340,24 @@ class Trainer:
             warnings.warn(f"{where}: saved by {len(ranks)} processes, resumed by {self.dist.world_size}: the "
                           "networks and optimisers continue, the envs start new episodes", stacklevel=2)  # fmt: skip
         self.base_checkpoint_path = ckpt.get("base_checkpoint")
+
+    def _init_from(self, ckpt: dict) -> None:
+        """Start from another run's policy and normalisers (a weights-only file will do) with fresh
+        optimisers and episodes. The counters continue, so that minutes and env-steps count all
+        the training the policy has had."""
+        where = ckpt.get("path", "checkpoint")
+        if bool(ckpt.get("is_moe")) != self.policy.is_moe:
+            raise CheckpointError(where, "is a MoE (farm) checkpoint" if ckpt.get("is_moe") else
+                                  "is a base checkpoint, this run trains a MoE (use --base-checkpoint)")  # fmt: skip
+        from farm_warp.policy.moe import load_strict
+
+        try:
+            load_strict(self.policy, ckpt["policy"], "the checkpoint's policy")
+        except ValueError as e:
+            raise CheckpointError(where, f"{e} (was it trained with another --preset?)") from None
+        self.iteration = int(ckpt.get("iteration", 0))
+        self.env_steps = int(ckpt.get("env_steps", 0))
+        self.train_seconds = float(ckpt.get("train_seconds", 0.0))
 
     def _load_base(self, base: dict, shapes: dict) -> None:
         where = base.get("path", "base checkpoint")
