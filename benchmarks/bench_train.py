@@ -1,12 +1,14 @@
 """Training throughput: env-steps/s including the PPO update, base and FARM policies, fp32 and bf16.
 
-    python benchmarks/bench_train.py                          # GPU: 4096 envs, paper preset
+    python benchmarks/bench_train.py                          # GPU: paper and fast presets, 4096 and 8192 envs
     python benchmarks/bench_train.py --device cpu --envs 16 --preset small --iterations 2
     python benchmarks/bench_train.py --distributed --gpus 1 2 4 8 # data-parallel scaling (torchrun)
 
-One JSON line per (policy, precision): env-steps/s over whole PPO iterations (rollout +
-update), and the share of an iteration spent in physics, env kernels, policy forward passes
-during the rollout, and the update. The shares come from timing each part on its own (the
+One JSON line per (preset, envs, policy, precision): env-steps/s over whole PPO iterations
+(rollout + update), the share of an iteration spent in physics, env kernels, policy forward
+passes during the rollout, and the update; the update's FLOPs (counted by torch from the
+matmul and attention shapes) and achieved TFLOP/s; peak GPU memory; the simulator's own
+throughput in the same run and the ratio training / simulator. The shares come from timing each part on its own (the
 env step is one graph replay, so its kernels are timed by launching them outside it).
 
 ``--distributed --gpus 1 2 ...`` starts ``torchrun --nproc-per-node k`` for each k (fixed envs
@@ -34,15 +36,34 @@ from farm_warp.training.config import make_config  # noqa: E402
 from farm_warp.training.runner import Trainer  # noqa: E402
 
 
+def update_flops(trainer: Trainer) -> float:
+    """FLOPs of one PPO update (every epoch and minibatch), counted by torch from the matmul and
+    attention shapes of a real update on a fresh rollout (it trains the policy a little more)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    trainer.rollout()
+    with torch.no_grad():
+        norm = trainer.policy.normalize(trainer.obs)
+        last = trainer.policy.value_norm.denormalize(trainer.policy.value(norm).float())
+    with FlopCounterMode(display=False) as counter:
+        trainer.ppo.update(trainer.storage, last)
+    trainer.storage.clear()
+    return float(counter.get_total_flops())
+
+
 def measure(trainer: Trainer, device: str, iterations: int) -> dict:
     trainer.train_iteration()  # warm-up: compiles, allocates, fills the caches
-    sync = (lambda: torch.cuda.synchronize()) if device.startswith("cuda") else (lambda: None)
+    gpu = device.startswith("cuda")
+    sync = (lambda: torch.cuda.synchronize()) if gpu else (lambda: None)
     sync()
+    if gpu:
+        torch.cuda.reset_peak_memory_stats()
     start = time.perf_counter()
     for _ in range(iterations):
         trainer.train_iteration()
     sync()
     per_iter = (time.perf_counter() - start) / iterations
+    peak = torch.cuda.max_memory_allocated() / 2**30 if gpu else None
     env, policy, cfg = trainer.env, trainer.policy, trainer.cfg
     horizon, n = cfg.ppo.horizon, cfg.env.num_envs
     actions = torch.zeros(n, 69, device=env.torch_device)
@@ -64,6 +85,7 @@ def measure(trainer: Trainer, device: str, iterations: int) -> dict:
     rollout = horizon * (t_step + t_forward)
     t_update = max(per_iter - rollout, 0.0)
     total = rollout + t_update
+    flops = update_flops(trainer)
     return {
         "env_steps_per_s": round(horizon * n / per_iter, 1),
         "s_per_iteration": round(per_iter, 4),
@@ -71,6 +93,11 @@ def measure(trainer: Trainer, device: str, iterations: int) -> dict:
         "share_env_kernels": round(horizon * t_kernels / total, 3),
         "share_policy_forward": round(horizon * t_forward / total, 3),
         "share_update": round(t_update / total, 3),
+        "update_tflop": round(flops / 1e12, 3),
+        "update_tflop_per_s": round(flops / 1e12 / t_update, 2) if t_update > 0 else None,
+        "peak_gpu_memory_gib": round(peak, 2) if peak is not None else None,
+        "simulator_env_steps_per_s": round(n / t_physics, 1) if t_physics > 0 else None,
+        "training_over_simulator": round((horizon * n / per_iter) / (n / t_physics), 3) if t_physics > 0 else None,
     }
 
 
@@ -83,6 +110,7 @@ def distributed_rank(args, preset: str, envs: int) -> None:
         motions = load_motions(args.motions, device=device, progress=False)
         with tempfile.TemporaryDirectory() as tmp:
             cfg = make_config("base", preset, num_envs=envs, bf16="bf16" in (args.precisions or []))
+            cfg.evaluation.every = 0  # throughput only
             trainer = Trainer(cfg, motions, device, Path(tmp), progress=False, dist=dist)
             trainer.train_iteration()
             dist.barrier()
@@ -128,8 +156,8 @@ def scaling(args, preset: str, envs: int) -> None:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--device", default=default_device())
-    parser.add_argument("--envs", type=int, default=None, help="default: 4096 on GPU, 16 on CPU")
-    parser.add_argument("--preset", default=None, help="default: paper on GPU, small on CPU")
+    parser.add_argument("--envs", type=int, nargs="*", default=None, help="env counts (default: 4096 8192 on GPU, 16 on CPU)")
+    parser.add_argument("--preset", nargs="*", default=None, help="presets (default: paper fast on GPU, small on CPU)")
     parser.add_argument("--iterations", type=int, default=3, help="timed PPO iterations per case")
     parser.add_argument("--precisions", nargs="*", default=None, help="fp32 and/or bf16 (bf16 needs CUDA)")
     parser.add_argument("--motions", nargs="*")
@@ -138,31 +166,43 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--rank-worker", action="store_true", help=argparse.SUPPRESS)  # one torchrun rank
     args = parser.parse_args(argv)
     gpu = args.device.startswith("cuda")
-    envs = args.envs or (4096 if gpu else 16)
-    preset = args.preset or ("paper" if gpu else "small")
+    env_counts = args.envs or ([4096, 8192] if gpu else [16])
+    presets = args.preset or (["paper", "fast"] if gpu else ["small"])
     if args.distributed:
-        return distributed_rank(args, preset, envs) if args.rank_worker else scaling(args, preset, envs)
+        return (distributed_rank(args, presets[0], env_counts[0]) if args.rank_worker
+                else scaling(args, presets[0], env_counts[0]))  # fmt: skip
     precisions = args.precisions or (["fp32", "bf16"] if gpu else ["fp32"])
     motions = load_motions(args.motions, device=args.device, progress=False)
-    with tempfile.TemporaryDirectory() as tmp:
-        base_cfg = make_config("base", preset, num_envs=envs)
-        base_trainer = Trainer(base_cfg, motions, args.device, Path(tmp) / "base", progress=False)
-        base_trainer.save()
-        base_ckpt = load_checkpoint(Path(tmp) / "base")
-        del base_trainer
-        for precision in precisions:
-            for stage in ("base", "farm"):
-                cfg = make_config(stage, preset, num_envs=envs, bf16=precision == "bf16")
-                trainer = Trainer(cfg, motions, args.device, Path(tmp) / f"{stage}_{precision}",
-                                  base_checkpoint=base_ckpt if stage == "farm" else None, progress=False)  # fmt: skip
-                record = {"bench": "train", "device": args.device, "device_name": device_name(args.device),
-                          "policy": "FC tracker (base)" if stage == "base" else "FARM residual MoE",
-                          "preset": preset, "envs": envs, "precision": precision, "horizon": cfg.ppo.horizon}  # fmt: skip
-                emit({**record, **measure(trainer, args.device, args.iterations)})
-                del trainer
-                gc.collect()
-                if gpu:
-                    torch.cuda.empty_cache()
+    for preset in presets:
+        for envs in env_counts:
+            with tempfile.TemporaryDirectory() as tmp:
+                run_cases(args, motions, preset, envs, precisions, Path(tmp))
+
+
+def run_cases(args, motions, preset: str, envs: int, precisions: list[str], tmp: Path) -> None:
+    """Base and FARM policies of one preset and env count, each precision: one JSON line each."""
+    gpu = args.device.startswith("cuda")
+    base_cfg = make_config("base", preset, num_envs=envs)
+    base_cfg.evaluation.every = 0
+    base_trainer = Trainer(base_cfg, motions, args.device, tmp / "base", progress=False)
+    base_trainer.save()
+    base_ckpt = load_checkpoint(tmp / "base")
+    del base_trainer
+    for precision in precisions:
+        for stage in ("base", "farm"):
+            cfg = make_config(stage, preset, num_envs=envs, bf16=precision == "bf16")
+            cfg.evaluation.every = 0  # throughput only
+            trainer = Trainer(cfg, motions, args.device, tmp / f"{stage}_{precision}",
+                              base_checkpoint=base_ckpt if stage == "farm" else None, progress=False)  # fmt: skip
+            record = {"bench": "train", "device": args.device, "device_name": device_name(args.device),
+                      "policy": "FC tracker (base)" if stage == "base" else "FARM residual MoE", "preset": preset,
+                      "envs": envs, "precision": precision, "horizon": cfg.ppo.horizon, "epochs": cfg.ppo.epochs,
+                      "minibatches": cfg.ppo.minibatches}  # fmt: skip
+            emit({**record, **measure(trainer, args.device, args.iterations)})
+            del trainer
+            gc.collect()
+            if gpu:
+                torch.cuda.empty_cache()
 
 
 if __name__ == "__main__":
