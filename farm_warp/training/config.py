@@ -36,7 +36,7 @@ class EvalConfig:
         if self.target_success is not None and not 0 < self.target_success <= 1:
             raise ValueError(f"the target success rate must lie in (0, 1], got {self.target_success}")
         if self.target_success is not None and self.every == 0:
-            raise ValueError("a target success rate needs the evaluation (EvalConfig.every > 0)")
+            raise ValueError("a target success rate (--target-success) needs the evaluation (--eval-every > 0)")
         if self.min_weight <= 0:
             raise ValueError(f"EvalConfig.min_weight must be positive, got {self.min_weight}")
 

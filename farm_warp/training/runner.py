@@ -310,7 +310,8 @@ class Trainer:
         where = ckpt.get("path", "checkpoint")
         if ckpt.get("weights_only"):
             raise CheckpointError(where, "holds weights only (no optimiser or env state): evaluate it, or start "
-                                         "a run from it with --base-checkpoint; --resume needs a training checkpoint")  # fmt: skip
+                                         "a new run from it with --init-from (--base-checkpoint for --stage farm); "
+                                         "--resume needs a training checkpoint")  # fmt: skip
         if [(m["name"], m["sha256_16"]) for m in ckpt.get("motion_manifest", [])] != \
                 [(m["name"], m["sha256_16"]) for m in self.manifest]:  # fmt: skip
             raise CheckpointError(where, "was trained on other motions than the ones given now (the motion "
