@@ -141,20 +141,18 @@ def run(args, dist, device: str | None) -> int:
     if resume is not None and init is not None:
         raise ValueError("give --resume (continue a run exactly) or --init-from (a new run from its policy), not both")
     base = None
-    if init is not None:
-        cfg = checkpoint_config(init)
+    source = resume or init  # a run continued exactly, or a new run in a checkpoint's config
+    if source is not None:
+        cfg = checkpoint_config(source)
         if args.iterations:
             cfg.iterations = args.iterations
-        if args.num_envs:
+        if init is not None and args.num_envs:  # new episodes anyway: any count, same minibatch size
+            size = cfg.env.num_envs * cfg.ppo.horizon // cfg.ppo.minibatches
             cfg.env.num_envs = args.num_envs
-        specs = args.motions or init.get("motion_specs") or None
-    elif resume is not None:
-        cfg = checkpoint_config(resume)
-        if args.iterations:
-            cfg.iterations = args.iterations
-        if args.out is None:
+            cfg.ppo.minibatches = max(args.num_envs * cfg.ppo.horizon // size, 1)
+        if resume is not None and args.out is None:
             out = Path(resume["path"]).parent.parent  # runs/x/checkpoints/latest.pt -> runs/x
-        specs = args.motions or resume.get("motion_specs") or None
+        specs = args.motions or source.get("motion_specs") or None
     else:
         preset = args.preset or ("fast" if device.startswith("cuda") else "small")
         cfg = make_config(args.stage, preset, num_envs=args.num_envs, iterations=args.iterations, seed=args.seed,

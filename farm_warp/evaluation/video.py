@@ -83,8 +83,7 @@ def render(ref: np.ndarray, path: Path, sim: np.ndarray | None = None, experts: 
         centre = (sim if sim is not None else ref)[t, 0, :2]
         ax.set_xlim(centre[0] - VIEW_HALF_WIDTH, centre[0] + VIEW_HALF_WIDTH)
         ax.set_ylim(centre[1] - VIEW_HALF_WIDTH, centre[1] + VIEW_HALF_WIDTH)
-        gx = np.array([centre[0] - VIEW_HALF_WIDTH, centre[0] + VIEW_HALF_WIDTH])
-        ground.set_data_3d(np.repeat(gx, 2), np.array([centre[1]] * 2 + [centre[1] + 0.01] * 2), np.zeros(4))
+        ground.set_data_3d([centre[0] - VIEW_HALF_WIDTH, centre[0] + VIEW_HALF_WIDTH], [centre[1]] * 2, [0.0, 0.0])
         for line, (p, c) in zip(ghost, BONES, strict=True):
             line.set_data_3d(ref[t, [p, c], 0], ref[t, [p, c], 1], ref[t, [p, c], 2])
         colour = EXPERT_COLOURS[min(int(experts[t]), len(EXPERT_COLOURS) - 1)] if experts is not None else None

@@ -198,8 +198,9 @@ class Trainer:
             self.env.set_clip_weights(self.clip_weights)
         self.target_reached = bool(shared[n] > 0)
         self._new_best = bool(shared[n + 1] > 0)
-        self.train_seconds += time.perf_counter() - t0
-        values["eval/seconds"] = time.perf_counter() - t0
+        seconds = time.perf_counter() - t0
+        self.train_seconds += seconds
+        values["eval/seconds"] = seconds
         return values
 
     def _evaluate_and_log(self) -> None:
