@@ -4,7 +4,7 @@
     python benchmarks/bench_train.py --device cpu --envs 16 --preset small --iterations 2
     python benchmarks/bench_train.py --distributed --gpus 1 2 4 8 # data-parallel scaling (torchrun)
 
-One JSON line per (preset, envs, policy, precision): env-steps/s over whole PPO iterations
+One JSON line per (preset, envs, update recipe, policy, precision, MoE execution): env-steps/s over whole PPO iterations
 (rollout + update), the share of an iteration spent in physics, env kernels, policy forward
 passes during the rollout, and the update; the update's FLOPs (counted by torch from the
 matmul and attention shapes) and achieved TFLOP/s; peak GPU memory; the simulator's own
@@ -37,18 +37,42 @@ from farm_warp.training.runner import Trainer  # noqa: E402
 
 
 def update_flops(trainer: Trainer) -> float:
-    """FLOPs of one PPO update (every epoch and minibatch), counted by torch from the matmul and
-    attention shapes of a real update on a fresh rollout (it trains the policy a little more)."""
+    """FLOPs of one PPO update: one gradient step on a fresh rollout's minibatch, counted by torch
+    from the matmul and attention shapes, times the steps of an update (it trains a little more)."""
     from torch.utils.flop_counter import FlopCounterMode
+
+    ppo, cfg = trainer.ppo, trainer.cfg.ppo
+    trainer.rollout()
+    with torch.no_grad():
+        norm = trainer.policy.normalize(trainer.obs)
+        last = trainer.policy.value_norm.denormalize(trainer.policy.value(norm).float())
+    batch, _ = ppo.prepare(trainer.storage, last)
+    total = batch["adv"].shape[0]
+    size = max(total // cfg.minibatches, 1)
+    with FlopCounterMode(display=False) as counter:
+        ppo.step(batch, torch.arange(size, device=batch["adv"].device))
+    trainer.storage.clear()
+    return float(counter.get_total_flops()) * cfg.epochs * (total // size)
+
+
+def profile_update(trainer: Trainer, top: int = 12) -> list[dict]:
+    """The CUDA kernels of one PPO update by total GPU time (torch.profiler): where the update's
+    time goes, e.g. matmuls against indexing, sorting and copies."""
+    from torch.profiler import ProfilerActivity, profile
 
     trainer.rollout()
     with torch.no_grad():
         norm = trainer.policy.normalize(trainer.obs)
         last = trainer.policy.value_norm.denormalize(trainer.policy.value(norm).float())
-    with FlopCounterMode(display=False) as counter:
+    with profile(activities=[ProfilerActivity.CPU, ProfilerActivity.CUDA]) as prof:
         trainer.ppo.update(trainer.storage, last)
+        torch.cuda.synchronize()
     trainer.storage.clear()
-    return float(counter.get_total_flops())
+    kernels = sorted((e for e in prof.key_averages() if e.device_type.name == "CUDA"),
+                     key=lambda e: e.self_device_time_total, reverse=True)  # fmt: skip
+    total = sum(e.self_device_time_total for e in kernels) or 1.0
+    return [{"kernel": e.key[:90], "calls": e.count, "ms": round(e.self_device_time_total / 1e3, 2),
+             "share": round(e.self_device_time_total / total, 3)} for e in kernels[:top]]  # fmt: skip
 
 
 def measure(trainer: Trainer, device: str, iterations: int) -> dict:
@@ -160,6 +184,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--preset", nargs="*", default=None, help="presets (default: paper fast on GPU, small on CPU)")
     parser.add_argument("--iterations", type=int, default=3, help="timed PPO iterations per case")
     parser.add_argument("--precisions", nargs="*", default=None, help="fp32 and/or bf16 (bf16 needs CUDA)")
+    parser.add_argument("--moe-execution", nargs="*", choices=("gather", "dense"), default=None,
+                        help="how FARM's experts run (policy/config.py; default: both on GPU, gather on CPU)")
+    parser.add_argument("--recipe", nargs="*", default=["preset"], metavar="R",
+                        help="update recipe: 'preset' (the preset's epochs x minibatches) and/or EPOCHSxMINIBATCHES, "
+                             "e.g. 5x16 (the update before the training issue)")
+    parser.add_argument("--profile", action="store_true",
+                        help="add the update's top CUDA kernels by GPU time (torch.profiler) to each line")
     parser.add_argument("--motions", nargs="*")
     parser.add_argument("--distributed", action="store_true", help="data-parallel scaling over --gpus")
     parser.add_argument("--gpus", type=int, nargs="*", default=[1, 2], help="GPU counts for --distributed")
@@ -172,15 +203,30 @@ def main(argv: list[str] | None = None) -> None:
         return (distributed_rank(args, presets[0], env_counts[0]) if args.rank_worker
                 else scaling(args, presets[0], env_counts[0]))  # fmt: skip
     precisions = args.precisions or (["fp32", "bf16"] if gpu else ["fp32"])
+    args.moe_execution = args.moe_execution or (["gather", "dense"] if gpu else ["gather"])
+    recipes = [parse_recipe(r) for r in args.recipe]
     motions = load_motions(args.motions, device=args.device, progress=False)
     for preset in presets:
         for envs in env_counts:
-            with tempfile.TemporaryDirectory() as tmp:
-                run_cases(args, motions, preset, envs, precisions, Path(tmp))
+            for recipe in recipes:
+                with tempfile.TemporaryDirectory() as tmp:
+                    run_cases(args, motions, preset, envs, precisions, recipe, Path(tmp))
 
 
-def run_cases(args, motions, preset: str, envs: int, precisions: list[str], tmp: Path) -> None:
-    """Base and FARM policies of one preset and env count, each precision: one JSON line each."""
+def parse_recipe(text: str) -> tuple[int, int] | None:
+    """'preset' -> None; 'EPOCHSxMINIBATCHES' -> (epochs, minibatches)."""
+    if text == "preset":
+        return None
+    epochs, sep, minibatches = text.partition("x")
+    if not (sep and epochs.isdigit() and minibatches.isdigit() and int(epochs) > 0 and int(minibatches) > 0):
+        raise SystemExit(f"--recipe {text!r}: expected 'preset' or EPOCHSxMINIBATCHES such as 5x16")
+    return int(epochs), int(minibatches)
+
+
+def run_cases(args, motions, preset: str, envs: int, precisions: list[str], recipe: tuple[int, int] | None,
+              tmp: Path) -> None:  # fmt: skip
+    """Base and FARM policies of one preset, env count and update recipe, each precision (and
+    each MoE execution for FARM): one JSON line each."""
     gpu = args.device.startswith("cuda")
     base_cfg = make_config("base", preset, num_envs=envs)
     base_cfg.evaluation.every = 0
@@ -188,17 +234,26 @@ def run_cases(args, motions, preset: str, envs: int, precisions: list[str], tmp:
     base_trainer.save()
     base_ckpt = load_checkpoint(tmp / "base")
     del base_trainer
+    cases = [("base", None)] + [("farm", execution) for execution in args.moe_execution]
     for precision in precisions:
-        for stage in ("base", "farm"):
+        for stage, execution in cases:
             cfg = make_config(stage, preset, num_envs=envs, bf16=precision == "bf16")
             cfg.evaluation.every = 0  # throughput only
-            trainer = Trainer(cfg, motions, args.device, tmp / f"{stage}_{precision}",
+            if recipe is not None:
+                cfg.ppo.epochs, cfg.ppo.minibatches = recipe
+            if execution is not None:
+                cfg.policy.moe.execution = execution
+            trainer = Trainer(cfg, motions, args.device, tmp / f"{stage}_{precision}_{execution}",
                               base_checkpoint=base_ckpt if stage == "farm" else None, progress=False)  # fmt: skip
             record = {"bench": "train", "device": args.device, "device_name": device_name(args.device),
                       "policy": "FC tracker (base)" if stage == "base" else "FARM residual MoE", "preset": preset,
-                      "envs": envs, "precision": precision, "horizon": cfg.ppo.horizon, "epochs": cfg.ppo.epochs,
-                      "minibatches": cfg.ppo.minibatches}  # fmt: skip
-            emit({**record, **measure(trainer, args.device, args.iterations)})
+                      "envs": envs, "precision": precision, "moe_execution": execution, "horizon": cfg.ppo.horizon,
+                      "epochs": cfg.ppo.epochs, "minibatches": cfg.ppo.minibatches,
+                      "minibatch_size": envs * cfg.ppo.horizon // cfg.ppo.minibatches}  # fmt: skip
+            record.update(measure(trainer, args.device, args.iterations))
+            if args.profile and gpu:
+                record["update_top_kernels"] = profile_update(trainer)
+            emit(record)
             del trainer
             gc.collect()
             if gpu:

@@ -38,6 +38,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="checkpoint file or run directory; give two to compare them")
     p.add_argument("--motions", nargs="+", metavar="SPEC",
                    help="datasets: library .npz, folder/file of AMASS .npz, or 'embedded' (default: embedded)")
+    p.add_argument("--clips", nargs="+", metavar="CLIP",
+                   help="evaluate these clips only: names, or a JSON list such as mined_clips.json")
+    p.add_argument("--skip-clips", nargs="+", metavar="CLIP",
+                   help="leave these clips out (names or JSON lists), e.g. the mined ones to score the rest")
     p.add_argument("--speed", type=positive_float, default=1.0, help="playback speed (default 1.0)")
     p.add_argument("--out", default="eval", help="output directory (default: eval)")
     p.add_argument("--device", help="cpu, cuda or cuda:N (default: cuda if present, else cpu)")
@@ -103,6 +107,19 @@ def run(args) -> int:
             c.dataset = label
         libraries.append(lib)
     motions = combine(libraries, device)
+    dataset_specs = {d: specs[i] for i, d in enumerate(motions.datasets)}
+    if args.clips or args.skip_clips:
+        from farm_warp.training.mining import clip_names
+
+        keep = clip_names(args.clips) if args.clips else motions.names
+        skip = set(clip_names(args.skip_clips)) if args.skip_clips else set()
+        unknown = sorted(skip - set(motions.names))
+        if unknown:
+            raise ValueError(f"--skip-clips: not in the motions: {unknown}")
+        keep = [n for n in keep if n not in skip]
+        if not keep:
+            raise ValueError("--clips / --skip-clips leave no clip to evaluate")
+        motions = motions.select(keep)
     plot_clips = args.plot_clips
     if plot_clips is None:
         plot_clips = list(dict.fromkeys(next(c.name for c in motions.clips if c.dataset == d) for d in motions.datasets))
@@ -131,7 +148,7 @@ def run(args) -> int:
     write_text_atomic(out_dir / "table.md", table)
     print(table)
     summary = {"speed": args.speed, "checkpoints": dict(zip(labels, args.checkpoint, strict=True)),
-               "datasets": {d: specs[i] for i, d in enumerate(motions.datasets)}, "results": summaries}  # fmt: skip
+               "datasets": {d: dataset_specs[d] for d in motions.datasets}, "results": summaries}  # fmt: skip
     if len(labels) == 2:
         text = report.comparison_table(labels[1], labels[0], summaries[labels[1]], summaries[labels[0]])
         write_text_atomic(out_dir / "compare.md", text)
@@ -144,6 +161,7 @@ def run(args) -> int:
     plot_dir = out_dir / "plots"
     for label, out in results.items():
         plots.expert_usage_pies(summaries[label], plot_dir / f"experts_{label}.png", title=f"{label}: active experts")
+        plots.expert_usage_vs_speed(out, plot_dir / f"experts_vs_speed_{label}.png", title=f"{label} at {args.speed:g}x")
         for r in out:
             if r.trace:
                 plots.mpjpe_timeline(r, plot_dir / f"mpjpe_{label}_{_safe(r.name)}.png", args.speed)

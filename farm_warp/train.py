@@ -16,7 +16,7 @@ Several GPUs: torchrun --nproc-per-node N -m farm_warp.train ... --out runs/x ru
 per GPU (--num-envs per process); gradients are averaged every update (NCCL; gloo on CPU).
 
 With no arguments it trains a base policy on the embedded DeepMimic clips with the preset
-that suits the machine (small on a CPU: a few minutes; paper on a GPU). Runs write
+that suits the machine (small on a CPU: a few minutes; fast on a GPU). Runs write
 progress.csv, TensorBoard logs (tensorboard --logdir runs) and checkpoints; --resume
 continues a run exactly where its checkpoint left it.
 """
@@ -179,6 +179,8 @@ def run(args, dist, device: str | None) -> int:
         if names and motions.names != names:  # e.g. a run trained on a subset of its motions
             motions = motions.select(names)
     elif args.clips:
+        from farm_warp.training.mining import clip_names
+
         motions = motions.select(clip_names(args.clips))
     if dist.is_main:
         ranks = f" x {dist.world_size} processes" if dist.enabled else ""
@@ -214,15 +216,6 @@ def next_commands(stage: str, out: Path, specs: list[str] | None, base: str | No
         lines.append(f"  python -m farm_warp.evaluate{base_arg} --checkpoint {best}{motions} --speed 1.25")
     return "\n".join(lines)
 
-
-def clip_names(items: list[str]) -> list[str]:
-    """--clips: clip names, or JSON files holding a list of names (a mining report)."""
-    from farm_warp.training.mining import read_clip_list
-
-    names: list[str] = []
-    for item in items:
-        names += read_clip_list(item) if item.endswith(".json") else [item]
-    return names
 
 if __name__ == "__main__":
     sys.exit(main())

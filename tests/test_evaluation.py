@@ -206,4 +206,35 @@ def test_evaluate_cli_bad_input_names_it_and_overwrites_nothing(tiny_checkpoint,
     torch.save(ckpt, bad)
     assert eval_cli.main(["--checkpoint", str(bad), "--out", str(out), "--quiet"]) == 2
     assert "mismatch.pt" in capsys.readouterr().err
+    for flags, message in ((["--clips", "wlak"], "not in the motion library: ['wlak']"),
+                           (["--skip-clips", "wlak"], "--skip-clips: not in the motions: ['wlak']"),
+                           (["--clips", "walk", "--skip-clips", "walk"], "leave no clip to evaluate")):  # fmt: skip
+        assert eval_cli.main(["--checkpoint", str(tiny_checkpoint), "--out", str(out), "--quiet", *flags]) == 2
+        assert message in capsys.readouterr().err
     assert (out / "table.md").read_text() == "previous results"
+
+
+def test_evaluate_cli_clip_selection(tiny_checkpoint, tmp_path):
+    mined = tmp_path / "mined_clips.json"
+    mined.write_text(json.dumps({"clips": ["run", "jump"]}))
+    out = tmp_path / "eval"
+    assert eval_cli.main(["--checkpoint", str(tiny_checkpoint), "--clips", "walk", str(mined), "--skip-clips", "jump",
+                          "--out", str(out), "--quiet", "--plot-clips"]) == 0  # fmt: skip
+    rows = report_rows(out / f"clips_{tiny_checkpoint.name}.csv")
+    assert [r[0] for r in rows] == ["walk", "run"]
+
+
+def test_expert_usage_against_speed(tmp_path):
+    from farm_warp.evaluation import plots
+
+    def clip(speed, share):
+        return ClipResult("c", "d", 30, True, False, 0.1, 50.0, 30.0, 1.0, 2.0, speed, 30, share)
+
+    rising = [clip(1.0, [0.8, 0.2, 0.0]), clip(2.0, [0.4, 0.4, 0.2]), clip(3.0, [0.1, 0.3, 0.6])]
+    assert plots.mean_active_experts(rising[2]) == pytest.approx(1.5)
+    assert plots.spearman(np.array([1.0, 2, 3]), np.array([0.2, 0.8, 1.5])) == pytest.approx(1.0)
+    assert plots.spearman(np.array([1.0, 2, 3]), np.array([1.5, 0.8, 0.2])) == pytest.approx(-1.0)
+    assert plots.spearman(np.array([1.0, 2, 3, 4]), np.array([1.0, 1, 2, 2])) == pytest.approx(0.894427, abs=1e-5)
+    assert plots.spearman(np.array([1.0, 2, 3]), np.ones(3)) == 0.0
+    assert plots.expert_usage_vs_speed(rising, tmp_path / "usage.png").stat().st_size > 1000
+    assert plots.expert_usage_vs_speed([clip(1.0, None)], tmp_path / "none.png") is None

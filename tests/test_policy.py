@@ -54,6 +54,34 @@ def test_dynamic_expert_assignment_masks_and_weights():
     assert active.tolist() == [[True, True]]
 
 
+@pytest.mark.parametrize("variant", ["res_moe", "top1", "top2"])
+def test_gather_and_dense_experts_agree_in_actions_and_gradients(variant):
+    """The two MoE executions (policy/config.py) are the same function: equal actions and equal
+    gradients of every trained parameter, with trained (non-zero) expert projections and a
+    router that sends rows to every expert count."""
+    _, moe = _pair(variant=variant)
+    moe.freeze_base()
+    torch.manual_seed(1)
+    for expert in moe.actor.experts:
+        torch.nn.init.normal_(expert.proj.weight, std=0.05)
+    torch.nn.init.normal_(moe.actor.router[-1].weight, std=1.0)
+    obs = moe.normalize(_obs(96, seed=3))
+    results = []
+    for dense in (False, True):
+        moe.zero_grad(set_to_none=True)
+        mean, aux = moe.actor(obs, dense=dense)
+        (mean.square().sum() + aux["router_logits"].sum()).backward()
+        grads = {n: p.grad.clone() for n, p in moe.actor.named_parameters() if p.requires_grad}
+        results.append((mean.detach(), aux["active_experts"], grads))
+    (m_gather, k_gather, g_gather), (m_dense, k_dense, g_dense) = results
+    assert len(set(k_gather.tolist())) > 1 or variant == "top2", "the router must mix the expert counts"
+    assert torch.equal(k_gather, k_dense)
+    torch.testing.assert_close(m_dense, m_gather, atol=1e-5, rtol=1e-5)
+    assert set(g_gather) == set(g_dense)
+    for name in g_gather:
+        torch.testing.assert_close(g_dense[name], g_gather[name], atol=1e-5, rtol=1e-4, msg=name)
+
+
 def test_experts_no_sample_needs_are_not_computed():
     _, moe = _pair()
     calls = []

@@ -48,6 +48,46 @@ def expert_usage_pies(summary: dict[str, dict], path: Path, title: str = "") -> 
     return _save(fig, path)
 
 
+def expert_usage_vs_speed(results: list[ClipResult], path: Path, title: str = "") -> Path | None:
+    """Per clip: the mean number of active experts against the reference's mean joint speed as
+    played, with the rank correlation in the title (FARM's claim: faster motion, more experts)."""
+    points = [(r.mean_joint_speed, mean_active_experts(r)) for r in results if r.expert_share is not None]
+    if len(points) < 2:
+        return None
+    speed, usage = np.array(points).T
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5.0, 3.6))
+    ax.scatter(speed, usage, s=18, color=EXPERT_COLOURS[1])
+    ax.set_xlabel("reference mean joint speed as played (m/s)")
+    ax.set_ylabel("mean active experts per frame")
+    ax.set_title(f"{title or 'Expert usage against motion speed'} (Spearman {spearman(speed, usage):+.2f})", fontsize=9)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def mean_active_experts(result: ClipResult) -> float:
+    share = np.asarray(result.expert_share, dtype=float)
+    return float((share * np.arange(share.size)).sum())
+
+
+def spearman(x: np.ndarray, y: np.ndarray) -> float:
+    """Rank correlation (average ranks for ties); 0 where either side is constant."""
+
+    def ranks(v: np.ndarray) -> np.ndarray:
+        order = np.argsort(v, kind="stable")
+        r = np.empty(v.size)
+        r[order] = np.arange(v.size, dtype=float)
+        for value in np.unique(v):  # ties share their mean rank
+            tied = v == value
+            r[tied] = r[tied].mean()
+        return r
+
+    rx, ry = ranks(np.asarray(x, float)), ranks(np.asarray(y, float))
+    if rx.std() == 0 or ry.std() == 0:
+        return 0.0
+    return float(np.corrcoef(rx, ry)[0, 1])
+
+
 def mpjpe_timeline(result: ClipResult, path: Path, speed: float) -> Path:
     """MPJPE_g per frame; for a mixture-of-experts policy a band underneath shows how many
     experts were active (a base policy has none, so it gets no band)."""

@@ -13,6 +13,12 @@ from typing import Literal
 #   top2      hard top-2 routing over the experts
 #   full_moe  FARM with the base transformer and encoders trained too
 MoEVariant = Literal["res_moe", "fa_only", "no_sar", "top1", "top2", "full_moe"]
+# How the experts run (the same actions either way, tests/test_policy.py):
+#   gather  each expert on the rows assigned to it (index, then index_add): the least work,
+#           but one host sync per expert per forward and row counts that change every call
+#   dense   every expert on every row, inactive rows weighted 0: static shapes, no syncs
+#           (CUDA graphs, ONNX), at the cost of the skipped rows' work
+MoEExecution = Literal["gather", "dense"]
 
 
 @dataclass
@@ -21,6 +27,7 @@ class MoEConfig:
     num_experts: int = 2
     router_hidden: int = 256
     lambda_speed: float = 1.0  # weight of the router's cross-entropy on speed tertiles
+    execution: MoEExecution = "gather"
 
     @property
     def uses_moe(self) -> bool:
@@ -60,6 +67,8 @@ class PolicyConfig:
             raise ValueError(f"PolicyConfig.head_init_scale must be >= 0, got {self.head_init_scale}")
         if self.moe.num_experts < 1:
             raise ValueError("MoEConfig.num_experts must be >= 1")
+        if self.moe.execution not in ("gather", "dense"):
+            raise ValueError(f"MoEConfig.execution must be 'gather' or 'dense', got {self.moe.execution!r}")
 
 
 def paper_policy() -> PolicyConfig:

@@ -85,15 +85,18 @@ class ResidualMoETracker(nn.Module):
         self.experts = nn.ModuleList(Expert(base, cfg.token_dim) for _ in range(moe.num_experts))
         self.router = mlp(2 * cfg.token_dim, (moe.router_hidden,), moe.num_experts + 1)
         self.assign = ASSIGNMENTS[moe.variant]
+        self.execution = moe.execution
 
     def refresh_experts(self) -> None:
         """Copy the base transformer into every expert (after loading base weights)."""
         for expert in self.experts:
             expert.transformer.load_state_dict(self.base.transformer.state_dict(), strict=True)
 
-    def forward(self, obs: dict[str, torch.Tensor], dense: bool = False) -> tuple[torch.Tensor, dict]:
-        """``dense``: every expert runs on every row and inactive ones are masked out: the same
-        actions with static shapes (ONNX export, graph capture), at the cost of the skipped work."""
+    def forward(self, obs: dict[str, torch.Tensor], dense: bool | None = None) -> tuple[torch.Tensor, dict]:
+        """``dense`` (default: ``MoEConfig.execution == "dense"``): every expert runs on every row
+        and inactive ones are weighted 0: the same actions with static shapes (ONNX export,
+        graph capture), at the cost of the skipped work."""
+        dense = self.execution == "dense" if dense is None else dense
         tokens, z = self.base.encode(obs)
         logits = self.router(torch.cat([tokens[:, 0], tokens[:, 1]], dim=-1))
         p = torch.softmax(logits.float(), dim=-1)

@@ -29,6 +29,9 @@ class UpdateStats:
         return dict(self.__dict__)
 
 
+STEP_STATS = ("actor_loss", "critic_loss", "router_loss", "router_accuracy", "clip_fraction", "approx_kl")
+
+
 class PPO:
     def __init__(self, policy: ActorCritic, cfg: PPOConfig, generator: torch.Generator, lambda_speed: float = 0.0,
                  dist: Dist = SINGLE):  # fmt: skip
@@ -59,54 +62,68 @@ class PPO:
 
     def update(self, storage: RolloutStorage, last_values: torch.Tensor) -> UpdateStats:
         """last_values: raw value estimates of the observations after the rollout."""
-        cfg, policy = self.cfg, self.policy
-        advantages, returns = self.returns(storage, last_values)
-        policy.value_norm.update(returns, self.dist)
-        adv = self._normalized_advantages(advantages).flatten()
-        ret_n = policy.value_norm(returns).flatten()
-        old_v_n = policy.value_norm(storage.values).flatten()
-        obs = storage.flat_obs()
-        actions, old_logp = storage.flat("actions"), storage.flat("log_probs")
-        speed = storage.flat("ref_body_speed")
-        total = adv.shape[0]
+        cfg = self.cfg
+        batch, advantage_std = self.prepare(storage, last_values)
+        total = batch["adv"].shape[0]
         size = max(total // cfg.minibatches, 1)
-        names = [k for k in UpdateStats.__dataclass_fields__ if k != "advantage_std"]
-        sums = torch.zeros(len(names), dtype=torch.float64, device=adv.device)  # on device: no syncs in the loop
+        sums = torch.zeros(len(STEP_STATS), dtype=torch.float64, device=batch["adv"].device)  # no syncs in the loop
         count = 0
         for _ in range(cfg.epochs):
-            order = torch.randperm(total, device=adv.device, generator=self.generator)
+            order = torch.randperm(total, device=batch["adv"].device, generator=self.generator)
             for start in range(0, total - size + 1, size):
-                idx = order[start : start + size]
-                norm = policy.normalize({k: v[idx] for k, v in obs.items()})
-                with self.autocast():
-                    mean, aux = policy.actor_mean(norm)
-                    value = policy.value(norm).float()
-                logp = policy.distribution(mean.float()).log_prob(actions[idx]).sum(-1)
-                actor_loss, clip_frac = losses.surrogate_loss(logp, old_logp[idx], adv[idx], cfg.clip)
-                r_loss = torch.zeros((), device=adv.device)
-                r_acc = torch.zeros((), device=adv.device)
-                if "router_logits" in aux:
-                    logits = aux["router_logits"]
-                    labels = speed_labels(speed[idx], logits.shape[-1])
-                    r_loss = losses.router_loss(logits, labels)
-                    r_acc = (logits.argmax(-1) == labels).float().mean()
-                if cfg.bounds_loss_coef > 0:
-                    actor_loss = actor_loss + cfg.bounds_loss_coef * losses.bounds_loss(aux["pre_tanh"])
-                c_loss = losses.value_loss(value, old_v_n[idx], ret_n[idx], cfg.value_clip)
-                self.actor_opt.zero_grad(set_to_none=True)
-                self.critic_opt.zero_grad(set_to_none=True)
-                (actor_loss + self.lambda_speed * r_loss + c_loss).backward()
-                self.dist.average_gradients(self.actor_params + self.critic_params)
-                torch.nn.utils.clip_grad_norm_(self.actor_params, cfg.max_grad_norm)
-                torch.nn.utils.clip_grad_norm_(self.critic_params, cfg.max_grad_norm)
-                self.actor_opt.step()
-                self.critic_opt.step()
-                with torch.no_grad():
-                    kl = (old_logp[idx] - logp).mean()
-                    sums += torch.stack([actor_loss, c_loss, r_loss, r_acc, clip_frac, kl]).detach().double()
+                sums += self.step(batch, order[start : start + size])
                 count += 1
         means = self.dist.all_reduce_sum(sums / count) / self.dist.world_size
-        return UpdateStats(**dict(zip(names, means.tolist(), strict=True)), advantage_std=float(advantages.std()))
+        return UpdateStats(**dict(zip(STEP_STATS, means.tolist(), strict=True)), advantage_std=float(advantage_std))
+
+    def prepare(self, storage: RolloutStorage, last_values: torch.Tensor) -> tuple[dict, torch.Tensor]:
+        """The rollout as flat training samples (advantages, normalised returns and old values),
+        updating the value normaliser; and the raw advantages' standard deviation (on device)."""
+        advantages, returns = self.returns(storage, last_values)
+        self.policy.value_norm.update(returns, self.dist)
+        batch = {
+            "obs": storage.flat_obs(),
+            "actions": storage.flat("actions"),
+            "old_logp": storage.flat("log_probs"),
+            "speed": storage.flat("ref_body_speed"),
+            "adv": self._normalized_advantages(advantages).flatten(),
+            "ret_n": self.policy.value_norm(returns).flatten(),
+            "old_v_n": self.policy.value_norm(storage.values).flatten(),
+        }
+        return batch, advantages.std()
+
+    def step(self, batch: dict, idx: torch.Tensor) -> torch.Tensor:
+        """One gradient step on the samples ``idx`` of ``batch``; its statistics (STEP_STATS) as a
+        device tensor, so that the update loop never waits for the GPU."""
+        cfg, policy = self.cfg, self.policy
+        norm = policy.normalize({k: v[idx] for k, v in batch["obs"].items()})
+        adv, old_logp = batch["adv"][idx], batch["old_logp"][idx]
+        with self.autocast():
+            mean, aux = policy.actor_mean(norm)
+            value = policy.value(norm).float()
+        logp = policy.distribution(mean.float()).log_prob(batch["actions"][idx]).sum(-1)
+        actor_loss, clip_frac = losses.surrogate_loss(logp, old_logp, adv, cfg.clip)
+        r_loss = torch.zeros((), device=adv.device)
+        r_acc = torch.zeros((), device=adv.device)
+        if "router_logits" in aux:
+            logits = aux["router_logits"]
+            labels = speed_labels(batch["speed"][idx], logits.shape[-1])
+            r_loss = losses.router_loss(logits, labels)
+            r_acc = (logits.argmax(-1) == labels).float().mean()
+        if cfg.bounds_loss_coef > 0:
+            actor_loss = actor_loss + cfg.bounds_loss_coef * losses.bounds_loss(aux["pre_tanh"])
+        c_loss = losses.value_loss(value, batch["old_v_n"][idx], batch["ret_n"][idx], cfg.value_clip)
+        self.actor_opt.zero_grad(set_to_none=True)
+        self.critic_opt.zero_grad(set_to_none=True)
+        (actor_loss + self.lambda_speed * r_loss + c_loss).backward()
+        self.dist.average_gradients(self.actor_params + self.critic_params)
+        torch.nn.utils.clip_grad_norm_(self.actor_params, cfg.max_grad_norm, foreach=True)
+        torch.nn.utils.clip_grad_norm_(self.critic_params, cfg.max_grad_norm, foreach=True)
+        self.actor_opt.step()
+        self.critic_opt.step()
+        with torch.no_grad():
+            kl = (old_logp - logp).mean()
+            return torch.stack([actor_loss, c_loss, r_loss, r_acc, clip_frac, kl]).detach().double()
 
     def _normalized_advantages(self, advantages: torch.Tensor) -> torch.Tensor:
         if not self.dist.enabled:

@@ -41,6 +41,14 @@ def mine_with_policy(policy, env_config, motions: MotionLibrary, device: str, ou
     return report
 
 
+def clip_names(items: list[str]) -> list[str]:
+    """--clips values: clip names, or JSON files holding a list of names (a mining report)."""
+    names: list[str] = []
+    for item in items:
+        names += read_clip_list(item) if item.endswith(".json") else [item]
+    return names
+
+
 def read_clip_list(path: str | Path) -> list[str]:
     """Clip names from a mining report (or a plain JSON list of names)."""
     path = Path(path)

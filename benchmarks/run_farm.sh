@@ -1,0 +1,72 @@
+#!/usr/bin/env bash
+# FARM against its base on a GPU machine that may be taken back at any time (issue 11): mine the
+# clips the base fails at 1.25x, fine-tune a FARM variant on them in segments, evaluate both.
+#
+#   bash benchmarks/run_farm.sh mine                 the base plays the 46 clips at 1.25x -> runs/mine
+#   bash benchmarks/run_farm.sh train VARIANT [MIN]  fine-tune on the mined clips for MIN minutes of this
+#                                                    segment (default: the whole 10-minute budget)
+#   bash benchmarks/run_farm.sh eval VARIANT...      evaluate the base and each variant at 1.0x, 1.25x, 1.5x
+#
+# BASE (default checkpoints/base_fast.pt) is the base checkpoint. A variant's run continues from
+# runs/farm_<variant> when it holds a checkpoint (same machine), else from the parts a previous
+# call brought back ($CARRY/farm_<variant>_latest.pt.part*), else it starts. Out ($OUT, default
+# bench_out/): mined_clips.json, farm_<variant>_latest.pt.part* (< 16 MB each; PARTS=0: none),
+# farm_<variant>_weights.pt (float16 policy of the best evaluation), farm_logs.tgz (logs, CSVs,
+# the evaluation tables).
+set -u
+cd "$(dirname "$0")/.."
+what=${1:?usage: run_farm.sh mine | train VARIANT [MIN] | eval VARIANT...}
+shift
+out=${OUT:-bench_out}
+carry=${CARRY:-.carry}
+base=${BASE:-checkpoints/base_fast.pt}
+motions=(embedded "${ASAP_DATA:-../shared/data/asap_smpl}")
+mkdir -p "$out" runs/logs
+export PYTHONUNBUFFERED=1 PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
+log() { tr '\r' '\n' | grep -v '^\s*$' > "runs/logs/$1.log"; }
+
+case $what in
+  mine)
+    python -m farm_warp.train --stage mine --base-checkpoint "$base" --motions "${motions[@]}" --out runs/mine \
+      --quiet 2> >(log mine)
+    cp runs/mine/mined_clips.json "$out/" ;;
+  train)
+    variant=${1:?usage: run_farm.sh train VARIANT [MIN]}
+    segment=${2:-}
+    run=runs/farm_$variant
+    if [ ! -f "$run/checkpoints/latest.pt" ] && ls "$carry/farm_${variant}_latest.pt.part"* >/dev/null 2>&1; then
+      mkdir -p "$run/checkpoints"
+      cat "$carry/farm_${variant}_latest.pt.part"* > "$run/checkpoints/latest.pt"
+      cp "$carry/farm_${variant}_progress.csv" "$run/progress.csv" 2>/dev/null
+    fi
+    if [ ! -f runs/mine/mined_clips.json ] && [ -f "$carry/mined_clips.json" ]; then
+      mkdir -p runs/mine && cp "$carry/mined_clips.json" runs/mine/
+    fi
+    args=(--stage farm --base-checkpoint "$base" --clips runs/mine/mined_clips.json --motions "${motions[@]}"
+          --variant "$variant" --out "$run" --time-limit "${BUDGET:-10}")
+    [ -f "$run/checkpoints/latest.pt" ] && args+=(--resume "$run")
+    [ -n "$segment" ] && args+=(--stop-after "$segment")
+    python -m farm_warp.train "${args[@]}" 2> >(log "farm_$variant")
+    echo "== farm $variant: exit $?"
+    grep -E "eval success|error|Error" "runs/logs/farm_$variant.log" | tail -n 3
+    cp "$run/progress.csv" "runs/logs/farm_${variant}_progress.csv" 2>/dev/null
+    cp "$run/progress.csv" "$out/farm_${variant}_progress.csv" 2>/dev/null
+    if [ "${PARTS:-1}" = 1 ] && [ -f "$run/checkpoints/latest.pt" ]; then
+      split -b 15M -d -a 1 "$run/checkpoints/latest.pt" "$out/farm_${variant}_latest.pt.part"
+    fi
+    [ -f "$run/checkpoints/best.pt" ] && \
+      python -m farm_warp.export --checkpoint "$run/checkpoints/best.pt" --weights "$out/farm_${variant}_weights.pt" ;;
+  eval)
+    [ $# -ge 1 ] || { echo "usage: run_farm.sh eval VARIANT..." >&2; exit 2; }
+    checkpoints=(--checkpoint "$base")
+    for variant in "$@"; do checkpoints+=(--checkpoint "runs/farm_$variant/checkpoints/best.pt"); done
+    for speed in 1.0 1.25 1.5; do
+      python -m farm_warp.evaluate "${checkpoints[@]}" --motions "${motions[@]}" --speed "$speed" \
+        --out "runs/eval_$speed" 2> >(log "eval_$speed")
+      echo "== eval $speed: exit $?"
+      cat "runs/eval_$speed/compare.md" 2>/dev/null | head -n 30
+    done ;;
+  *) echo "unknown step $what" >&2; exit 2 ;;
+esac
+tar -czf "$out/farm_logs.tgz" --exclude='*.pt' runs/logs runs/mine runs/eval_* 2>/dev/null
+exit 0
