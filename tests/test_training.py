@@ -149,6 +149,19 @@ def test_set_overrides_are_checked_by_name(capsys):
     assert "num_envs" in capsys.readouterr().err
 
 
+def test_in_training_evaluation_speed_follows_the_stage():
+    from farm_warp.training.config import make_config
+
+    assert make_config("base", "small").evaluation_speed == 1.0
+    farm = make_config("farm", "small")
+    assert farm.evaluation_speed == 1.25  # the middle of v ~ U[1, 1.5]: the mining speed
+    farm.evaluation.speed = 1.5
+    assert farm.evaluation_speed == 1.5
+    farm.evaluation.speed = 0.0
+    with pytest.raises(ValueError, match="EvalConfig.speed must be positive"):
+        farm.validate()
+
+
 def test_evaluate_and_data_reject_bad_numbers(capsys):
     from farm_warp import data as data_cli
     from farm_warp import evaluate as eval_cli

@@ -29,6 +29,7 @@ class EvalConfig:
     target_success: float | None = None  # stop once the pass's success rate (0..1] reaches this
     reweight_clips: bool = True  # draw episodes from failing clips more often
     min_weight: float = 0.1  # a solved clip's weight, against 1.1 for one that fails at its first frame
+    speed: float | None = None  # playback speed; None: the middle of training's range (base 1.0, FARM 1.25)
 
     def validate(self) -> None:
         if self.every < 0:
@@ -39,6 +40,8 @@ class EvalConfig:
             raise ValueError("a target success rate (--target-success) needs the evaluation (--eval-every > 0)")
         if self.min_weight <= 0:
             raise ValueError(f"EvalConfig.min_weight must be positive, got {self.min_weight}")
+        if self.speed is not None and not self.speed > 0:
+            raise ValueError(f"EvalConfig.speed must be positive, got {self.speed}")
 
 
 @dataclass
@@ -54,6 +57,13 @@ class TrainConfig:
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     evaluation: EvalConfig = field(default_factory=EvalConfig)
+
+    @property
+    def evaluation_speed(self) -> float:
+        """FARM trains on v ~ U[1, 1.5] and is judged at the mining speed 1.25; the base at 1.0."""
+        if self.evaluation.speed is not None:
+            return self.evaluation.speed
+        return 0.5 * (self.env.speed_min + self.env.speed_max)
 
     @property
     def uses_moe(self) -> bool:

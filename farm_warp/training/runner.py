@@ -184,7 +184,7 @@ class Trainer:
         # Rank 0's decisions, shared by every rank (all of them must take part in the next save).
         shared = torch.zeros(n + 2, dtype=torch.float64, device=self.device)
         if self.monitor is not None:
-            values = self.monitor.evaluate(self.policy)
+            values = self.monitor.evaluate(self.policy, speed=self.cfg.evaluation_speed)
             self.last_eval = values
             target = self.cfg.evaluation.target_success
             shared[:n] = torch.as_tensor(self.monitor.clip_weights())
