@@ -24,6 +24,7 @@ continues a run exactly where its checkpoint left it.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -154,15 +155,20 @@ def run(args, dist, device: str | None) -> int:
             out = Path(resume["path"]).parent.parent  # runs/x/checkpoints/latest.pt -> runs/x
         specs = args.motions or source.get("motion_specs") or None
     else:
-        preset = args.preset or ("fast" if device.startswith("cuda") else "small")
-        cfg = make_config(args.stage, preset, num_envs=args.num_envs, iterations=args.iterations, seed=args.seed,
-                          variant=args.variant, bf16=args.bf16, terrain=args.terrain)  # fmt: skip
-        specs = args.motions
+        base_cfg = None
         if args.stage == "farm":
             if not args.base_checkpoint:
                 raise ValueError("--stage farm needs --base-checkpoint (a checkpoint of --stage base)")
             base = load_checkpoint(args.base_checkpoint)
-            specs = specs or base.get("motion_specs") or None
+            base_cfg = checkpoint_config(base)
+        # FARM continues its base: the base's preset (env and recipe) unless --preset says otherwise
+        default = base_cfg.preset if base_cfg is not None and base_cfg.preset in PRESETS else None
+        preset = args.preset or default or ("fast" if device.startswith("cuda") else "small")
+        cfg = make_config(args.stage, preset, num_envs=args.num_envs, iterations=args.iterations, seed=args.seed,
+                          variant=args.variant, bf16=args.bf16, terrain=args.terrain)  # fmt: skip
+        if base_cfg is not None:  # the experts copy the base's transformer: its sizes, whatever the preset
+            cfg.policy = dataclasses.replace(base_cfg.policy, moe=cfg.policy.moe)
+        specs = args.motions or (base.get("motion_specs") if base is not None else None) or None
     apply_overrides(cfg, args.overrides)
     if args.eval_every is not None:
         cfg.evaluation.every = args.eval_every

@@ -82,8 +82,9 @@ def test_gather_and_dense_experts_agree_in_actions_and_gradients(variant):
         torch.testing.assert_close(g_dense[name], g_gather[name], atol=1e-5, rtol=1e-4, msg=name)
 
 
-def test_experts_no_sample_needs_are_not_computed():
+def test_gathered_experts_no_sample_needs_are_not_computed():
     _, moe = _pair()
+    moe.actor.execution = "gather"  # the dense default runs every expert on every row
     calls = []
     for i, expert in enumerate(moe.actor.experts):
         expert.register_forward_hook(lambda m, inp, out, i=i: calls.append((i, inp[0].shape[0])))

@@ -97,7 +97,7 @@ def test_checkpoints_are_safe_to_load_and_bad_ones_are_named(embedded_library, t
 def test_mine_then_farm_from_the_cli(embedded_library, tmp_path, capsys):
     base_dir, mine_dir, farm_dir = tmp_path / "base", tmp_path / "mine", tmp_path / "farm"
     assert train_cli.main(["--stage", "base", "--num-envs", "4", "--iterations", "1", "--out", str(base_dir),
-                           "--quiet"]) == 0  # fmt: skip
+                           "--set", "policy.token_dim=32", "--quiet"]) == 0  # fmt: skip
     assert train_cli.main(["--stage", "mine", "--base-checkpoint", str(base_dir), "--out", str(mine_dir),
                            "--quiet"]) == 0  # fmt: skip
     report = json.loads((mine_dir / "mined_clips.json").read_text())
@@ -110,6 +110,8 @@ def test_mine_then_farm_from_the_cli(embedded_library, tmp_path, capsys):
     assert ckpt["is_moe"] and [m["name"] for m in ckpt["motion_manifest"]] == report["clips"]
     assert ckpt["config"]["env"]["speed_min"] == 1.0 and ckpt["config"]["env"]["speed_max"] == 1.5
     assert ckpt["config"]["ppo"]["actor_lr"] == pytest.approx(5 * 1e-5)
+    # FARM continues its base: the base's preset and its policy sizes (the experts copy its transformer)
+    assert ckpt["config"]["preset"] == "small" and ckpt["config"]["policy"]["token_dim"] == 32
     header = (farm_dir / "progress.csv").read_text().splitlines()[0]
     assert "moe/experts_0" in header and "moe/experts_2" in header and "ppo/router_accuracy" in header
     # resuming the farm run continues on the mined subset

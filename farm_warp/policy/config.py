@@ -13,11 +13,13 @@ from typing import Literal
 #   top2      hard top-2 routing over the experts
 #   full_moe  FARM with the base transformer and encoders trained too
 MoEVariant = Literal["res_moe", "fa_only", "no_sar", "top1", "top2", "full_moe"]
-# How the experts run (the same actions either way, tests/test_policy.py):
-#   gather  each expert on the rows assigned to it (index, then index_add): the least work,
-#           but one host sync per expert per forward and row counts that change every call
-#   dense   every expert on every row, inactive rows weighted 0: static shapes, no syncs
-#           (CUDA graphs, ONNX), at the cost of the skipped rows' work
+# How the experts run (the same actions and gradients either way, tests/test_policy.py):
+#   dense   every expert on every row, inactive rows weighted 0: static shapes, no host syncs
+#           (CUDA graphs, ONNX). The default: on one H100 (fast preset, 4096 envs, bf16) FARM
+#           trains at 76.8k env-steps/s this way against 24.3k with gather.
+#   gather  each expert on the rows assigned to it: the least GPU work, but a host sync per
+#           expert per forward and a new row count every minibatch; the GPU idles ~85% of the
+#           update (benchmarks/results/train-h100-2026-12-13.jsonl)
 MoEExecution = Literal["gather", "dense"]
 
 
@@ -27,7 +29,7 @@ class MoEConfig:
     num_experts: int = 2
     router_hidden: int = 256
     lambda_speed: float = 1.0  # weight of the router's cross-entropy on speed tertiles
-    execution: MoEExecution = "gather"
+    execution: MoEExecution = "dense"
 
     @property
     def uses_moe(self) -> bool:
