@@ -43,12 +43,9 @@ def update_flops(trainer: Trainer) -> float:
 
     ppo, cfg = trainer.ppo, trainer.cfg.ppo
     trainer.rollout()
-    with torch.no_grad():
-        norm = trainer.policy.normalize(trainer.obs)
-        last = trainer.policy.value_norm.denormalize(trainer.policy.value(norm).float())
-    batch, _ = ppo.prepare(trainer.storage, last)
+    batch, _ = ppo.prepare(trainer.storage, trainer.bootstrap_values())
     total = batch["adv"].shape[0]
-    size = max(total // cfg.minibatches, 1)
+    size = ppo.minibatch_size(total)
     with FlopCounterMode(display=False) as counter:
         ppo.step(batch, torch.arange(size, device=batch["adv"].device))
     trainer.storage.clear()
@@ -61,9 +58,7 @@ def profile_update(trainer: Trainer, top: int = 12) -> list[dict]:
     from torch.profiler import ProfilerActivity, profile
 
     trainer.rollout()
-    with torch.no_grad():
-        norm = trainer.policy.normalize(trainer.obs)
-        last = trainer.policy.value_norm.denormalize(trainer.policy.value(norm).float())
+    last = trainer.bootstrap_values()
     with profile(activities=[ProfilerActivity.CPU, ProfilerActivity.CUDA]) as prof:
         trainer.ppo.update(trainer.storage, last)
         torch.cuda.synchronize()

@@ -168,7 +168,7 @@ def run(args, dist, device: str | None) -> int:
                           variant=args.variant, bf16=args.bf16, terrain=args.terrain)  # fmt: skip
         if base_cfg is not None:  # the experts copy the base's transformer: its sizes, whatever the preset
             cfg.policy = dataclasses.replace(base_cfg.policy, moe=cfg.policy.moe)
-        specs = args.motions or (base.get("motion_specs") if base is not None else None) or None
+        specs = args.motions or (base or {}).get("motion_specs") or None
     apply_overrides(cfg, args.overrides)
     if args.eval_every is not None:
         cfg.evaluation.every = args.eval_every

@@ -15,12 +15,15 @@ from pathlib import Path
 import torch
 
 from farm_warp import skeleton as sk
-from farm_warp.policy.actor_critic import ActorCritic
+from farm_warp.policy.actor_critic import OBS_KEYS, ActorCritic
 from farm_warp.policy.deploy import DeployedActor
 from farm_warp.utils.io import atomic_path
 
-INPUTS = ("self", "targets", "terrain")
 OPSET = 18
+
+
+def output_names(is_moe: bool) -> list[str]:
+    return ["actions", "active_experts"] if is_moe else ["actions"]
 
 
 def export_onnx(policy: ActorCritic, path: str | Path, metadata: dict) -> Path:
@@ -32,12 +35,12 @@ def export_onnx(policy: ActorCritic, path: str | Path, metadata: dict) -> Path:
     k, target_dim = policy.obs_shapes["targets"]
     example = (torch.zeros(2, *policy.obs_shapes["self"]), torch.zeros(2, k, target_dim),
                torch.zeros(2, *policy.obs_shapes["terrain"]))  # fmt: skip
-    outputs = ["actions", "active_experts"] if policy.is_moe else ["actions"]
+    outputs = output_names(policy.is_moe)
     path = Path(path)
     with atomic_path(path, suffix=".onnx") as tmp, warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the exporter's notes on tracing; the test checks the numbers
-        torch.onnx.export(actor, example, str(tmp), input_names=list(INPUTS), output_names=outputs,
-                          dynamic_axes={name: {0: "batch"} for name in (*INPUTS, *outputs)}, opset_version=OPSET,
+        torch.onnx.export(actor, example, str(tmp), input_names=list(OBS_KEYS), output_names=outputs,
+                          dynamic_axes={name: {0: "batch"} for name in (*OBS_KEYS, *outputs)}, opset_version=OPSET,
                           dynamo=False)  # fmt: skip
         model = onnx.load(str(tmp))
         entry = model.metadata_props.add()
@@ -50,8 +53,8 @@ def deployment_metadata(cfg, obs_shapes: dict, is_moe: bool) -> dict:
     """The action mapping and the observation layout of a checkpoint's config (TrainConfig)."""
     dofs = sk.dof_arrays()
     return {
-        "format": "farm_warp.onnx/1", "inputs": {k: [None, *obs_shapes[k]] for k in INPUTS},
-        "outputs": ["actions", "active_experts"] if is_moe else ["actions"],
+        "format": "farm_warp.onnx/1", "inputs": {k: [None, *obs_shapes[k]] for k in OBS_KEYS},
+        "outputs": output_names(is_moe),
         "control_hz": cfg.env.sim.control_hz, "residual_actions": cfg.env.residual_actions,
         "action_scale": cfg.env.sim.action_scale, "action_offset": cfg.env.sim.action_offset,
         "joint_names": sk.joint_names(), "kp": dofs["stiffness"].tolist(), "kd": dofs["damping"].tolist(),

@@ -65,7 +65,7 @@ class PPO:
         cfg = self.cfg
         batch, advantage_std = self.prepare(storage, last_values)
         total = batch["adv"].shape[0]
-        size = max(total // cfg.minibatches, 1)
+        size = self.minibatch_size(total)
         sums = torch.zeros(len(STEP_STATS), dtype=torch.float64, device=batch["adv"].device)  # no syncs in the loop
         count = 0
         for _ in range(cfg.epochs):
@@ -75,6 +75,10 @@ class PPO:
                 count += 1
         means = self.dist.all_reduce_sum(sums / count) / self.dist.world_size
         return UpdateStats(**dict(zip(STEP_STATS, means.tolist(), strict=True)), advantage_std=float(advantage_std))
+
+    def minibatch_size(self, total: int) -> int:
+        """Samples per gradient step: the rollout's ``total`` split into ``cfg.minibatches``."""
+        return max(total // self.cfg.minibatches, 1)
 
     def prepare(self, storage: RolloutStorage, last_values: torch.Tensor) -> tuple[dict, torch.Tensor]:
         """The rollout as flat training samples (advantages, normalised returns and old values),

@@ -91,13 +91,19 @@ def policy_from_checkpoint(ckpt: dict, device: str | torch.device) -> ActorCriti
     cfg = checkpoint_config(ckpt)
     shapes = {k: tuple(v) for k, v in ckpt["obs_shapes"].items()}
     policy = ActorCritic(cfg.policy, shapes, ckpt.get("action_dim", 69), moe=bool(ckpt["is_moe"]))
+    load_policy_weights(policy, ckpt)
+    return policy.to(device)
+
+
+def load_policy_weights(policy: ActorCritic, ckpt: dict, hint: str = "") -> None:
+    """The checkpoint's policy weights into ``policy``, strictly: a mismatch is a CheckpointError
+    naming the file and every missing, unexpected or mis-shaped key (then ``hint``)."""
     from farm_warp.policy.moe import load_strict
 
     try:
         load_strict(policy, ckpt["policy"], "the checkpoint's policy")
     except ValueError as e:
-        raise CheckpointError(ckpt.get("path", "checkpoint"), str(e)) from None
-    return policy.to(device)
+        raise CheckpointError(ckpt.get("path", "checkpoint"), f"{e}{hint}") from None
 
 
 # What a weights-only file keeps: enough to evaluate, mine, fine-tune from, and report.

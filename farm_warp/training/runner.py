@@ -14,7 +14,7 @@ from farm_warp.env import TrackingEnv
 from farm_warp.motion.library import MotionLibrary
 from farm_warp.policy.actor_critic import ActorCritic
 from farm_warp.ppo import PPO, RolloutStorage
-from farm_warp.training.checkpoint import CheckpointError, save_checkpoint
+from farm_warp.training.checkpoint import CheckpointError, load_policy_weights, save_checkpoint
 from farm_warp.training.config import TrainConfig
 from farm_warp.training.logger import RunLogger
 from farm_warp.training.monitor import score
@@ -144,10 +144,7 @@ class Trainer:
         stats = self.rollout()
         self._sync()
         t1 = time.perf_counter()
-        with torch.no_grad():
-            norm = self.policy.normalize(self.obs)
-            last_values = self.policy.value_norm.denormalize(self.policy.value(norm).float())
-        update = self.ppo.update(self.storage, last_values)
+        update = self.ppo.update(self.storage, self.bootstrap_values())
         if self.cfg.stage == "base":  # the fine-tuning stages keep the base's observation statistics
             self.policy.update_normalizers(self.storage.obs, self.dist)
         self._sync()
@@ -212,6 +209,11 @@ class Trainer:
             self.logger.log(self.iteration, values)
         if self._new_best:
             self.save()
+
+    @torch.no_grad()
+    def bootstrap_values(self) -> torch.Tensor:
+        """Raw value estimates of the observations after the rollout (GAE's last values)."""
+        return self.policy.value_norm.denormalize(self.policy.value(self.policy.normalize(self.obs)).float())
 
     @torch.no_grad()
     def rollout(self) -> dict[str, float]:
@@ -351,12 +353,7 @@ class Trainer:
         if bool(ckpt.get("is_moe")) != self.policy.is_moe:
             raise CheckpointError(where, "is a MoE (farm) checkpoint" if ckpt.get("is_moe") else
                                   "is a base checkpoint, this run trains a MoE (use --base-checkpoint)")  # fmt: skip
-        from farm_warp.policy.moe import load_strict
-
-        try:
-            load_strict(self.policy, ckpt["policy"], "the checkpoint's policy")
-        except ValueError as e:
-            raise CheckpointError(where, f"{e} (was it trained with another --preset?)") from None
+        load_policy_weights(self.policy, ckpt, hint=" (was it trained with another --preset?)")
         self.iteration = int(ckpt.get("iteration", 0))
         self.env_steps = int(ckpt.get("env_steps", 0))
         self.train_seconds = float(ckpt.get("train_seconds", 0.0))
