@@ -4,7 +4,7 @@
     python benchmarks/bench_train.py --device cpu --envs 16 --preset small --iterations 2
     python benchmarks/bench_train.py --distributed --gpus 1 2 4 8 # data-parallel scaling (torchrun)
 
-One JSON line per (preset, envs, update recipe, policy, precision, MoE execution): env-steps/s over whole PPO iterations
+One JSON line per (preset, envs, update recipe, policy, precision, MoE execution, compile): env-steps/s over whole PPO iterations
 (rollout + update), the share of an iteration spent in physics, env kernels, policy forward
 passes during the rollout, and the update; the update's FLOPs (counted by torch from the
 matmul and attention shapes) and achieved TFLOP/s; peak GPU memory; the simulator's own
@@ -46,8 +46,12 @@ def update_flops(trainer: Trainer) -> float:
     batch, _ = ppo.prepare(trainer.storage, trainer.bootstrap_values())
     total = batch["adv"].shape[0]
     size = ppo.minibatch_size(total)
-    with FlopCounterMode(display=False) as counter:
-        ppo.step(batch, torch.arange(size, device=batch["adv"].device))
+    compiled, ppo._loss = ppo._loss, ppo.minibatch_loss  # counted eagerly: compiling keeps the FLOPs
+    try:
+        with FlopCounterMode(display=False) as counter:
+            ppo.step(batch, torch.arange(size, device=batch["adv"].device))
+    finally:
+        ppo._loss = compiled
     trainer.storage.clear()
     return float(counter.get_total_flops()) * cfg.epochs * (total // size)
 
@@ -184,6 +188,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--recipe", nargs="*", default=["preset"], metavar="R",
                         help="update recipe: 'preset' (the preset's epochs x minibatches) and/or EPOCHSxMINIBATCHES, "
                              "e.g. 5x16 (the update before the training issue)")
+    parser.add_argument("--compile", nargs="*", choices=("eager", "compiled"), default=["eager"],
+                        help="the update's minibatch loss eager and/or under torch.compile (PPOConfig.compile)")
     parser.add_argument("--profile", action="store_true",
                         help="add the update's top CUDA kernels by GPU time (torch.profiler) to each line")
     parser.add_argument("--motions", nargs="*")
@@ -230,19 +236,23 @@ def run_cases(args, motions, preset: str, envs: int, precisions: list[str], reci
     base_ckpt = load_checkpoint(tmp / "base")
     del base_trainer
     cases = [("base", None)] + [("farm", execution) for execution in args.moe_execution]
-    for precision in precisions:
+    for precision, compiled in ((p, c == "compiled") for p in precisions for c in args.compile):
         for stage, execution in cases:
+            if compiled and execution == "gather":
+                continue  # new row counts every minibatch: TrainConfig refuses to compile them
             cfg = make_config(stage, preset, num_envs=envs, bf16=precision == "bf16")
             cfg.evaluation.every = 0  # throughput only
+            cfg.ppo.compile = compiled
             if recipe is not None:
                 cfg.ppo.epochs, cfg.ppo.minibatches = recipe
             if execution is not None:
                 cfg.policy.moe.execution = execution
-            trainer = Trainer(cfg, motions, args.device, tmp / f"{stage}_{precision}_{execution}",
+            trainer = Trainer(cfg, motions, args.device, tmp / f"{stage}_{precision}_{execution}_{compiled}",
                               base_checkpoint=base_ckpt if stage == "farm" else None, progress=False)  # fmt: skip
             record = {"bench": "train", "device": args.device, "device_name": device_name(args.device),
                       "policy": "FC tracker (base)" if stage == "base" else "FARM residual MoE", "preset": preset,
-                      "envs": envs, "precision": precision, "moe_execution": execution, "horizon": cfg.ppo.horizon,
+                      "envs": envs, "precision": precision, "moe_execution": execution, "compiled": compiled,
+                      "horizon": cfg.ppo.horizon,
                       "epochs": cfg.ppo.epochs, "minibatches": cfg.ppo.minibatches,
                       "minibatch_size": envs * cfg.ppo.horizon // cfg.ppo.minibatches}  # fmt: skip
             record.update(measure(trainer, args.device, args.iterations))

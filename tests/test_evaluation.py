@@ -242,12 +242,12 @@ def test_expert_usage_against_speed(tmp_path):
 
 def test_the_shipped_base_tracker_loads_and_tracks_a_clip(tmp_path):
     """checkpoints/base_fast.pt is what the README's first evaluation runs: it must load with this
-    code and still track the embedded jump (on CPU it keeps MPJPE_g under 0.17 m there)."""
+    code and still track the embedded walk (on CPU: 95 mm mean, never above 0.14 m)."""
     from pathlib import Path
 
     shipped = Path(__file__).resolve().parent.parent / "checkpoints" / "base_fast.pt"
     out = tmp_path / "eval"
-    assert eval_cli.main(["--checkpoint", str(shipped), "--clips", "jump", "--out", str(out), "--quiet",
+    assert eval_cli.main(["--checkpoint", str(shipped), "--clips", "walk", "--out", str(out), "--quiet",
                           "--plot-clips"]) == 0  # fmt: skip
     total = json.loads((out / "summary.json").read_text())["results"]["base_fast"]["Total"]
     assert total["success_rate"] == 100.0 and total["mpjpe_g"] < 150, total

@@ -237,3 +237,33 @@ def test_strict_loading_names_what_does_not_match():
     with pytest.raises(BaseWeightsError, match="unexpected keys"):
         small_moe.load_base(small_moe.state_dict())
     small_moe.load_base(state)  # the right one loads
+
+
+@pytest.mark.slow
+def test_compiled_minibatch_loss_matches_eager():
+    """PPOConfig.compile runs torch.compile on a minibatch's forward, loss and backward: for the
+    base and the residual MoE, the losses, statistics and every gradient match eager to 1e-5.
+    In float64, so that a difference means a different computation, not another summation order."""
+    _, moe = _pair()
+    moe.freeze_base()
+    base = ActorCritic(POLICY_PRESETS["small"](), SHAPES, 69)
+    for policy, lambda_speed in ((base, 0.0), (moe, 1.0)):
+        storage = _random_storage(policy, n=32)
+        batch, _ = PPO(policy, PPOConfig(minibatches=2), torch.Generator()).prepare(storage, torch.zeros(32))
+        idx = torch.arange(16)
+        inputs = ({k: v[idx].double() for k, v in batch["obs"].items()},
+                  *(batch[k][idx].double() for k in ("actions", "adv", "old_logp", "old_v_n", "ret_n", "speed")))
+        results = []
+        for compiled in (False, True):
+            twin = copy.deepcopy(policy).double()
+            cfg = PPOConfig(minibatches=2, bounds_loss_coef=10.0, compile=compiled)
+            loss, stats = PPO(twin, cfg, torch.Generator(), lambda_speed=lambda_speed)._loss(*inputs)
+            loss.backward()
+            grads = [p.grad for p in twin.parameters() if p.requires_grad]
+            assert all(g is not None for g in grads)
+            results.append((loss.detach(), stats, grads))
+        (loss_e, stats_e, grads_e), (loss_c, stats_c, grads_c) = results
+        torch.testing.assert_close(loss_c, loss_e, rtol=1e-5, atol=1e-5)
+        torch.testing.assert_close(stats_c, stats_e, rtol=1e-5, atol=1e-5)
+        for g_c, g_e in zip(grads_c, grads_e, strict=True):
+            torch.testing.assert_close(g_c, g_e, rtol=1e-5, atol=1e-5)

@@ -67,6 +67,34 @@ def test_resume_continues_exactly(embedded_library, tmp_path):
             assert ra[key] == rb[key], (ra["iteration"], key)
 
 
+def test_nan_actions_stop_training_before_the_update(embedded_library, tmp_path):
+    """The rollout checks its actions once (no device sync per step): a NaN in one env's action
+    stops training with a clear error before any update, and the policy is left untouched."""
+    cfg = _tiny(iterations=2)
+    cfg.evaluation.every = 0
+    trainer = Trainer(cfg, embedded_library.select(["walk"]), "cpu", tmp_path, progress=False)
+    act, calls = trainer.policy.act, []
+
+    def poisoned_act(obs, generator=None):
+        actions, *rest = act(obs, generator=generator)
+        calls.append(1)
+        if len(calls) == 3:
+            actions = actions.clone()
+            actions[1, 7] = float("nan")
+        return (actions, *rest)
+
+    trainer.policy.act = poisoned_act
+    before = {k: v.clone() for k, v in trainer.policy.state_dict().items()}
+    with pytest.raises(FloatingPointError, match=r"NaN or inf actions in 1 env-steps of iteration 1"):
+        trainer.train_iteration()
+    assert len(calls) == cfg.ppo.horizon, "the rollout must not stop at the bad step (that would sync)"
+    for k, v in trainer.policy.state_dict().items():
+        assert torch.equal(v, before[k]), f"{k} changed: the update ran on NaN actions"
+    cfg.env.check_actions = False  # the check is the config's: off, the same rollout passes
+    trainer.storage.clear()
+    trainer.rollout()
+
+
 def test_resume_refuses_other_motions(embedded_library, tmp_path):
     t = Trainer(_tiny(iterations=1), embedded_library.select(["walk"]), "cpu", tmp_path, progress=False)
     t.train()
@@ -149,6 +177,15 @@ def test_set_overrides_are_checked_by_name(capsys):
     assert "ppo has no setting 'actr_lr'" in capsys.readouterr().err
     assert train_cli.main(["--set", "env.num_envs=0", "--quiet"]) == 2
     assert "num_envs" in capsys.readouterr().err
+
+
+def test_compiling_the_gathered_moe_is_refused():
+    cfg = make_config("farm", "small", num_envs=4)
+    cfg.ppo.compile = True
+    cfg.validate()  # the dense experts (the default) have static shapes
+    cfg.policy.moe.execution = "gather"
+    with pytest.raises(ValueError, match="ppo.compile needs policy.moe.execution=dense"):
+        cfg.validate()
 
 
 def test_in_training_evaluation_speed_follows_the_stage():

@@ -20,6 +20,7 @@ class PPOConfig:
     critic_lr: float = 1e-4  # base training (FARM fine-tuning: 5e-5)
     bf16: bool = False  # autocast the networks in bf16 on CUDA
     tf32: bool = True  # fp32 matmuls on CUDA tensor cores (TF32); False for strict fp32
+    compile: bool = False  # torch.compile each minibatch's forward, loss and backward (eager when False)
 
     def validate(self) -> None:
         if self.horizon < 1 or self.epochs < 1 or self.minibatches < 1:

@@ -49,6 +49,9 @@ class PPO:
         fused = policy.log_std.device.type == "cuda"  # one kernel per step for all parameters
         self.actor_opt = torch.optim.Adam(self.actor_params, lr=cfg.actor_lr, fused=fused)
         self.critic_opt = torch.optim.Adam(self.critic_params, lr=cfg.critic_lr, fused=fused)
+        # Forward, loss and (through AOTAutograd) backward as one compiled graph; the minibatch
+        # shape is fixed, so it compiles once per update size.
+        self._loss = torch.compile(self.minibatch_loss, dynamic=False) if cfg.compile else self.minibatch_loss
 
     def autocast(self):
         device = self.policy.log_std.device
@@ -99,35 +102,44 @@ class PPO:
     def step(self, batch: dict, idx: torch.Tensor) -> torch.Tensor:
         """One gradient step on the samples ``idx`` of ``batch``; its statistics (STEP_STATS) as a
         device tensor, so that the update loop never waits for the GPU."""
-        cfg, policy = self.cfg, self.policy
-        norm = policy.normalize({k: v[idx] for k, v in batch["obs"].items()})
-        adv, old_logp = batch["adv"][idx], batch["old_logp"][idx]
-        with self.autocast():
-            mean, aux = policy.actor_mean(norm)
-            value = policy.value(norm).float()
-        logp = policy.distribution(mean.float()).log_prob(batch["actions"][idx]).sum(-1)
-        actor_loss, clip_frac = losses.surrogate_loss(logp, old_logp, adv, cfg.clip)
-        r_loss = torch.zeros((), device=adv.device)
-        r_acc = torch.zeros((), device=adv.device)
-        if "router_logits" in aux:
-            logits = aux["router_logits"]
-            labels = speed_labels(batch["speed"][idx], logits.shape[-1])
-            r_loss = losses.router_loss(logits, labels)
-            r_acc = (logits.argmax(-1) == labels).float().mean()
-        if cfg.bounds_loss_coef > 0:
-            actor_loss = actor_loss + cfg.bounds_loss_coef * losses.bounds_loss(aux["pre_tanh"])
-        c_loss = losses.value_loss(value, batch["old_v_n"][idx], batch["ret_n"][idx], cfg.value_clip)
+        cfg = self.cfg
+        total_loss, stats = self._loss(
+            {k: v[idx] for k, v in batch["obs"].items()}, batch["actions"][idx], batch["adv"][idx],
+            batch["old_logp"][idx], batch["old_v_n"][idx], batch["ret_n"][idx], batch["speed"][idx])  # fmt: skip
         self.actor_opt.zero_grad(set_to_none=True)
         self.critic_opt.zero_grad(set_to_none=True)
-        (actor_loss + self.lambda_speed * r_loss + c_loss).backward()
+        total_loss.backward()
         self.dist.average_gradients(self.actor_params + self.critic_params)
         torch.nn.utils.clip_grad_norm_(self.actor_params, cfg.max_grad_norm, foreach=True)
         torch.nn.utils.clip_grad_norm_(self.critic_params, cfg.max_grad_norm, foreach=True)
         self.actor_opt.step()
         self.critic_opt.step()
-        with torch.no_grad():
-            kl = (old_logp - logp).mean()
-            return torch.stack([actor_loss, c_loss, r_loss, r_acc, clip_frac, kl]).detach().double()
+        return stats.double()
+
+    def minibatch_loss(self, obs: dict, actions: torch.Tensor, adv: torch.Tensor, old_logp: torch.Tensor,
+                       old_v_n: torch.Tensor, ret_n: torch.Tensor, speed: torch.Tensor):  # fmt: skip
+        """The loss of one minibatch (actor + lambda_speed router + critic) and its STEP_STATS, from
+        the raw observations through both networks: the part of a step ``cfg.compile`` compiles."""
+        cfg, policy = self.cfg, self.policy
+        norm = policy.normalize(obs)
+        with self.autocast():  # the losses in the samples' precision, whatever the networks ran in
+            mean, aux = policy.actor_mean(norm)
+            value = policy.value(norm).to(adv.dtype)
+        logp = policy.distribution(mean.to(adv.dtype)).log_prob(actions).sum(-1)
+        actor_loss, clip_frac = losses.surrogate_loss(logp, old_logp, adv, cfg.clip)
+        r_loss = torch.zeros((), device=adv.device)
+        r_acc = torch.zeros((), device=adv.device)
+        if "router_logits" in aux:
+            logits = aux["router_logits"]
+            labels = speed_labels(speed, logits.shape[-1])
+            r_loss = losses.router_loss(logits, labels)
+            r_acc = (logits.argmax(-1) == labels).float().mean()
+        if cfg.bounds_loss_coef > 0:
+            actor_loss = actor_loss + cfg.bounds_loss_coef * losses.bounds_loss(aux["pre_tanh"])
+        c_loss = losses.value_loss(value, old_v_n, ret_n, cfg.value_clip)
+        kl = (old_logp - logp).mean()
+        stats = torch.stack([actor_loss, c_loss, r_loss, r_acc, clip_frac, kl]).detach()
+        return actor_loss + self.lambda_speed * r_loss + c_loss, stats
 
     def _normalized_advantages(self, advantages: torch.Tensor) -> torch.Tensor:
         if not self.dist.enabled:

@@ -80,6 +80,9 @@ class TrainConfig:
         self.policy.validate()
         self.ppo.validate()
         self.evaluation.validate()
+        if self.ppo.compile and self.uses_moe and self.policy.moe.execution == "gather":
+            raise ValueError("ppo.compile needs policy.moe.execution=dense: gathered experts run on new row counts "
+                             "every minibatch, which torch.compile would recompile for")  # fmt: skip
 
 
 PAPER_LR = {"base": (2e-5, 1e-4), "farm": (1e-5, 5e-5)}

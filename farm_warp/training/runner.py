@@ -38,8 +38,10 @@ class Trainer:
         self.motion_specs = list(motion_specs or [])
         self.progress = progress and dist.is_main
         torch.manual_seed(cfg.seed)  # the same initial networks on every rank
-        # Each rank samples its own episodes (num_envs is per rank).
-        self.env = TrackingEnv(dataclasses.replace(cfg.env, seed=cfg.env.seed + dist.rank), motions, device)
+        # Each rank samples its own episodes (num_envs is per rank). The env's per-step action check
+        # waits for the device at every step; the rollout checks its actions once instead.
+        env_cfg = dataclasses.replace(cfg.env, seed=cfg.env.seed + dist.rank, check_actions=False)
+        self.env = TrackingEnv(env_cfg, motions, device)
         self.device = self.env.torch_device
         self.manifest = self.env.motions.manifest()
         shapes = self.env.observation_shapes
@@ -228,12 +230,15 @@ class Trainer:
         success_count = torch.zeros((), device=dev)
         length_sum = torch.zeros((), device=dev)
         return_sum = torch.zeros((), device=dev)
+        nonfinite_actions = torch.zeros((), device=dev)
         obs = self.obs
         for _ in range(self.cfg.ppo.horizon):
             storage.add_observation(obs, env.info["ref_body_speed"])
             with self.ppo.autocast():
                 actions, log_prob, value, aux = policy.act(obs, generator=self.generator)
             raw_value = policy.value_norm.denormalize(value)
+            if self.cfg.env.check_actions:
+                nonfinite_actions += (~torch.isfinite(actions).all(dim=1)).sum()
             obs, reward, terminated, truncated, info = env.step(actions)
             storage.add_transition(actions, log_prob, raw_value, reward, terminated, truncated)
             reward_sum += reward.sum()
@@ -250,12 +255,17 @@ class Trainer:
             return_sum += (self.episode_return * done_f).sum()
             self.episode_return *= 1.0 - done_f
         self.obs = obs
-        sums = torch.cat([torch.stack([reward_sum, mpjpe_sum, done_count, success_count, length_sum, return_sum]),
-                          terms_sum, usage])  # fmt: skip
+        sums = torch.cat([torch.stack([reward_sum, mpjpe_sum, done_count, success_count, length_sum, return_sum,
+                                       nonfinite_actions]), terms_sum, usage])  # fmt: skip
         sums = self.dist.all_reduce_sum(sums).tolist()  # over all ranks (one host sync per rollout)
-        reward_sum, mpjpe_sum, done_count, success_count, length_sum, return_sum = sums[:6]
-        terms = sums[6 : 6 + len(REWARD_TERMS)]
-        usage = sums[6 + len(REWARD_TERMS) :]
+        reward_sum, mpjpe_sum, done_count, success_count, length_sum, return_sum, nonfinite = sums[:7]
+        if nonfinite > 0:
+            raise FloatingPointError(
+                f"the policy produced NaN or inf actions in {nonfinite:.0f} env-steps of iteration "
+                f"{self.iteration + 1}'s rollout; stopped before updating on them (the last checkpoint in "
+                f"{self.out_dir} is intact; a lower learning rate or --set ppo.max_grad_norm may help)")  # fmt: skip
+        terms = sums[7 : 7 + len(REWARD_TERMS)]
+        usage = sums[7 + len(REWARD_TERMS) :]
         n = float(self.cfg.ppo.horizon * self.cfg.env.num_envs * self.dist.world_size)
         episodes = max(done_count, 1.0)
         values = {
