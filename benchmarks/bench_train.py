@@ -37,8 +37,8 @@ from farm_warp.training.runner import Trainer  # noqa: E402
 
 
 def update_flops(trainer: Trainer) -> float:
-    """FLOPs of one PPO update: one gradient step on a fresh rollout's minibatch, counted by torch
-    from the matmul and attention shapes, times the steps of an update (it trains a little more)."""
+    """FLOPs of one PPO update: one minibatch's forward and backward on a fresh rollout, counted by
+    torch from the matmul and attention shapes, times the steps of an update."""
     from torch.utils.flop_counter import FlopCounterMode
 
     ppo, cfg = trainer.ppo, trainer.cfg.ppo
@@ -46,12 +46,10 @@ def update_flops(trainer: Trainer) -> float:
     batch, _ = ppo.prepare(trainer.storage, trainer.bootstrap_values())
     total = batch["adv"].shape[0]
     size = ppo.minibatch_size(total)
-    compiled, ppo._loss = ppo._loss, ppo.minibatch_loss  # counted eagerly: compiling keeps the FLOPs
-    try:
-        with FlopCounterMode(display=False) as counter:
-            ppo.step(batch, torch.arange(size, device=batch["adv"].device))
-    finally:
-        ppo._loss = compiled
+    minibatch = ppo.minibatch(batch, torch.arange(size, device=batch["adv"].device))
+    with FlopCounterMode(display=False) as counter:  # eager: compiling keeps the FLOPs; Adam adds few
+        loss, _ = ppo.minibatch_loss(*minibatch)
+        loss.backward()
     trainer.storage.clear()
     return float(counter.get_total_flops()) * cfg.epochs * (total // size)
 

@@ -158,6 +158,18 @@ def test_a_fixed_seed_gives_identical_rollouts(embedded_library):
     assert not torch.equal(runs[0][1], runs[2][1]) or not torch.equal(runs[0][0], runs[2][0])
 
 
+def test_a_deferred_action_check_counts_bad_steps_without_raising(embedded_library):
+    env = TrackingEnv(EnvConfig(num_envs=3), embedded_library, "cpu", defer_action_check=True)
+    bad = torch.zeros(3, sk.NUM_DOFS)
+    bad[0, 2], bad[2, 5] = float("nan"), float("inf")
+    env.step(bad)
+    env.step(torch.zeros(3, sk.NUM_DOFS))
+    env.step(bad)
+    assert int(env.nonfinite_action_steps) == 4
+    with pytest.raises(ValueError, match="shape"):  # shapes are still checked at once
+        env.step(torch.zeros(3, 70))
+
+
 def test_bad_actions_raise_and_nan_never_poisons_other_envs(embedded_library):
     env = TrackingEnv(EnvConfig(num_envs=3), embedded_library, "cpu")
     with pytest.raises(ValueError, match=r"shape \(3, 69\)"):

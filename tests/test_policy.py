@@ -250,9 +250,8 @@ def test_compiled_minibatch_loss_matches_eager():
     for policy, lambda_speed in ((base, 0.0), (moe, 1.0)):
         storage = _random_storage(policy, n=32)
         batch, _ = PPO(policy, PPOConfig(minibatches=2), torch.Generator()).prepare(storage, torch.zeros(32))
-        idx = torch.arange(16)
-        inputs = ({k: v[idx].double() for k, v in batch["obs"].items()},
-                  *(batch[k][idx].double() for k in ("actions", "adv", "old_logp", "old_v_n", "ret_n", "speed")))
+        obs, *rest = PPO.minibatch(batch, torch.arange(16))
+        inputs = ({k: v.double() for k, v in obs.items()}, *(v.double() for v in rest))
         results = []
         for compiled in (False, True):
             twin = copy.deepcopy(policy).double()

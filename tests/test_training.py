@@ -90,7 +90,7 @@ def test_nan_actions_stop_training_before_the_update(embedded_library, tmp_path)
     assert len(calls) == cfg.ppo.horizon, "the rollout must not stop at the bad step (that would sync)"
     for k, v in trainer.policy.state_dict().items():
         assert torch.equal(v, before[k]), f"{k} changed: the update ran on NaN actions"
-    cfg.env.check_actions = False  # the check is the config's: off, the same rollout passes
+    trainer.env.config.check_actions = False  # the check is the config's: off, the same rollout passes
     trainer.storage.clear()
     trainer.rollout()
 

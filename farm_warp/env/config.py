@@ -52,7 +52,7 @@ class EnvConfig:
     start_margin: float = 0.5  # s: random starts leave at least this much of the clip
     reset_height_offset: float = 0.01  # m added to the reference root height at a reset
     auto_reset: bool = True  # done envs restart at once (evaluation turns this off)
-    check_actions: bool = True  # raise on NaN / inf actions: env.step (one device sync per step); training once per rollout
+    check_actions: bool = True  # raise on NaN / inf actions (a device sync per step, or deferred: TrackingEnv)
     seed: int = 0
 
     def validate(self) -> None:

@@ -37,15 +37,21 @@ TARGET_DIM = obs_kernels.TARGET_DIM
 
 
 class TrackingEnv:
-    def __init__(self, config: EnvConfig, motions: MotionLibrary, device: str | None = "cpu"):
+    def __init__(self, config: EnvConfig, motions: MotionLibrary, device: str | None = "cpu",
+                 defer_action_check: bool = False):  # fmt: skip
+        """``defer_action_check``: with ``config.check_actions``, count the env-steps with NaN / inf
+        actions in ``nonfinite_action_steps`` (on the device) instead of raising at once, so that
+        ``step`` never waits for the device; the caller reads the count at its own sync."""
         config.validate()
         self.config = cfg = config
+        self.defer_action_check = defer_action_check
         self.device = resolve_device(device)
         self.torch_device = torch.device(wp.device_to_torch(self.device))
         if self.device.is_cuda:
             # Torch work (the policy, PPO) runs on Warp's stream: ordered with the env's kernels.
             torch.cuda.set_stream(wp.stream_to_torch(self.device.stream))
         self.num_envs = n = cfg.num_envs
+        self.nonfinite_action_steps = torch.zeros((), dtype=torch.int64, device=self.torch_device)
         self.motions = motions.to(str(self.device))
         self.terrain = Terrain(cfg.terrain, str(self.device))
         self.dt = cfg.sim.control_dt
@@ -343,7 +349,9 @@ class TrackingEnv:
             raise ValueError(f"actions must be a torch tensor of shape {expected}, got {got}")
         if self.config.check_actions:
             bad = ~torch.isfinite(actions).all(dim=1)
-            if bad.any():
+            if self.defer_action_check:
+                self.nonfinite_action_steps += bad.sum()
+            elif bad.any():
                 envs = bad.nonzero().flatten().tolist()
                 raise ValueError(f"actions contain NaN or inf in envs {envs[:16]}{'...' if len(envs) > 16 else ''}; "
                                  "nothing was simulated")  # fmt: skip

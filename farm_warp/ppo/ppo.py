@@ -103,9 +103,7 @@ class PPO:
         """One gradient step on the samples ``idx`` of ``batch``; its statistics (STEP_STATS) as a
         device tensor, so that the update loop never waits for the GPU."""
         cfg = self.cfg
-        total_loss, stats = self._loss(
-            {k: v[idx] for k, v in batch["obs"].items()}, batch["actions"][idx], batch["adv"][idx],
-            batch["old_logp"][idx], batch["old_v_n"][idx], batch["ret_n"][idx], batch["speed"][idx])  # fmt: skip
+        total_loss, stats = self._loss(*self.minibatch(batch, idx))
         self.actor_opt.zero_grad(set_to_none=True)
         self.critic_opt.zero_grad(set_to_none=True)
         total_loss.backward()
@@ -115,6 +113,12 @@ class PPO:
         self.actor_opt.step()
         self.critic_opt.step()
         return stats.double()
+
+    @staticmethod
+    def minibatch(batch: dict, idx: torch.Tensor) -> tuple:
+        """The samples ``idx`` of ``batch`` (from ``prepare``), as ``minibatch_loss``'s arguments."""
+        keys = ("actions", "adv", "old_logp", "old_v_n", "ret_n", "speed")
+        return ({k: v[idx] for k, v in batch["obs"].items()}, *(batch[k][idx] for k in keys))
 
     def minibatch_loss(self, obs: dict, actions: torch.Tensor, adv: torch.Tensor, old_logp: torch.Tensor,
                        old_v_n: torch.Tensor, ret_n: torch.Tensor, speed: torch.Tensor):  # fmt: skip

@@ -38,10 +38,10 @@ class Trainer:
         self.motion_specs = list(motion_specs or [])
         self.progress = progress and dist.is_main
         torch.manual_seed(cfg.seed)  # the same initial networks on every rank
-        # Each rank samples its own episodes (num_envs is per rank). The env's per-step action check
-        # waits for the device at every step; the rollout checks its actions once instead.
-        env_cfg = dataclasses.replace(cfg.env, seed=cfg.env.seed + dist.rank, check_actions=False)
-        self.env = TrackingEnv(env_cfg, motions, device)
+        # Each rank samples its own episodes (num_envs is per rank). Bad actions are counted on the
+        # device and raised at the rollout's one sync, not waited for at every env step.
+        env_cfg = dataclasses.replace(cfg.env, seed=cfg.env.seed + dist.rank)
+        self.env = TrackingEnv(env_cfg, motions, device, defer_action_check=True)
         self.device = self.env.torch_device
         self.manifest = self.env.motions.manifest()
         shapes = self.env.observation_shapes
@@ -230,15 +230,13 @@ class Trainer:
         success_count = torch.zeros((), device=dev)
         length_sum = torch.zeros((), device=dev)
         return_sum = torch.zeros((), device=dev)
-        nonfinite_actions = torch.zeros((), device=dev)
+        env.nonfinite_action_steps.zero_()
         obs = self.obs
         for _ in range(self.cfg.ppo.horizon):
             storage.add_observation(obs, env.info["ref_body_speed"])
             with self.ppo.autocast():
                 actions, log_prob, value, aux = policy.act(obs, generator=self.generator)
             raw_value = policy.value_norm.denormalize(value)
-            if self.cfg.env.check_actions:
-                nonfinite_actions += (~torch.isfinite(actions).all(dim=1)).sum()
             obs, reward, terminated, truncated, info = env.step(actions)
             storage.add_transition(actions, log_prob, raw_value, reward, terminated, truncated)
             reward_sum += reward.sum()
@@ -256,7 +254,7 @@ class Trainer:
             self.episode_return *= 1.0 - done_f
         self.obs = obs
         sums = torch.cat([torch.stack([reward_sum, mpjpe_sum, done_count, success_count, length_sum, return_sum,
-                                       nonfinite_actions]), terms_sum, usage])  # fmt: skip
+                                       env.nonfinite_action_steps.float()]), terms_sum, usage])  # fmt: skip
         sums = self.dist.all_reduce_sum(sums).tolist()  # over all ranks (one host sync per rollout)
         reward_sum, mpjpe_sum, done_count, success_count, length_sum, return_sum, nonfinite = sums[:7]
         if nonfinite > 0:
