@@ -7,6 +7,11 @@
         the actor for deployment (base or FARM): raw observations in, deterministic actions out,
         the observation normalisation folded in, a mixture of experts as dense masked experts
         (static shapes). The model's metadata says how actions become PD targets.
+  python -m farm_warp.export --checkpoint runs/base/checkpoints/iter_400.pt \
+        --checkpoint runs/base/checkpoints/latest.pt --weights checkpoints/base.pt
+        several checkpoints of one run: the mean of their policy weights (checkpoint averaging;
+        it smooths the last updates' noise, see the README's results). Counters and config
+        are the latest one's.
 """
 
 from __future__ import annotations
@@ -21,7 +26,9 @@ from farm_warp.training.checkpoint import CheckpointError
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m farm_warp.export", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
-    p.add_argument("--checkpoint", required=True, metavar="CKPT", help="checkpoint file or run directory")
+    p.add_argument("--checkpoint", required=True, action="append", metavar="CKPT",
+                   help="checkpoint file or run directory; repeat it to export the mean of several checkpoints' "
+                        "weights (same policy architecture)")  # fmt: skip
     p.add_argument("--weights", metavar="OUT.pt", help="write a weights-only checkpoint here")
     p.add_argument("--fp32", action="store_true", help="keep float32 weights (default: float16)")
     p.add_argument("--onnx", metavar="OUT.onnx", help="write the actor as an ONNX model here")
@@ -34,11 +41,18 @@ def main(argv: list[str] | None = None) -> int:
     if not (args.weights or args.onnx):
         p.error("nothing to export: give --weights OUT.pt and/or --onnx OUT.onnx")
     from farm_warp import quiet_warp
-    from farm_warp.training.checkpoint import checkpoint_config, load_checkpoint, policy_from_checkpoint, save_weights
+    from farm_warp.training.checkpoint import (
+        average_checkpoints,
+        checkpoint_config,
+        load_checkpoint,
+        policy_from_checkpoint,
+        save_weights,
+    )
 
     quiet_warp()
     try:
-        ckpt = load_checkpoint(args.checkpoint)
+        ckpts = [load_checkpoint(path) for path in args.checkpoint]
+        ckpt = ckpts[0] if len(ckpts) == 1 else average_checkpoints(ckpts)
         written = []
         if args.weights:
             written.append(save_weights(ckpt, Path(args.weights), half=not args.fp32))
@@ -51,8 +65,11 @@ def main(argv: list[str] | None = None) -> int:
     except (CheckpointError, ValueError, OSError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    source = f"iteration {ckpt.get('iteration')}"
+    if "averaged_from" in ckpt and len(ckpts) > 1:
+        source = "the mean of iterations " + ", ".join(str(a["iteration"]) for a in ckpt["averaged_from"])
     for path in written:
-        print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB, iteration {ckpt.get('iteration')})")
+        print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB, {source})")
     return 0
 
 

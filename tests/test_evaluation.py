@@ -242,7 +242,7 @@ def test_expert_usage_against_speed(tmp_path):
 
 def test_the_shipped_base_tracker_loads_and_tracks_a_clip(tmp_path):
     """checkpoints/base_fast.pt is what the README's first evaluation runs: it must load with this
-    code and still track the embedded walk (on CPU: 95 mm mean, never above 0.14 m)."""
+    code and still track the embedded walk (on CPU: 103 mm mean, never above 0.16 m)."""
     from pathlib import Path
 
     shipped = Path(__file__).resolve().parent.parent / "checkpoints" / "base_fast.pt"

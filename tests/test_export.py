@@ -80,3 +80,40 @@ def test_export_cli_weights_and_onnx(embedded_library, tmp_path, capsys):
         Trainer(cfg, embedded_library.select(["walk"]), "cpu", tmp_path / "again", resume=small, progress=False)
     assert export_cli.main(["--checkpoint", str(tmp_path / "missing.pt"), "--onnx", str(onnx_path)]) == 2
     assert "no such checkpoint" in capsys.readouterr().err
+
+
+def test_export_averages_checkpoints_of_one_run_and_refuses_other_architectures(embedded_library, tmp_path, capsys):
+    walk = embedded_library.select(["walk"])
+    cfg = make_config("base", "small", num_envs=2, iterations=2)
+    cfg.ppo.horizon, cfg.evaluation.every = 4, 0
+    cfg.checkpoint_every, cfg.keep_checkpoints = 1, True
+    run = tmp_path / "run"
+    Trainer(cfg, walk, "cpu", run, progress=False).train()
+    first, second = (run / "checkpoints" / f"iter_{i:06d}.pt" for i in (1, 2))
+    out = tmp_path / "mean.pt"
+    assert export_cli.main(["--checkpoint", str(first), "--checkpoint", str(second), "--weights", str(out),
+                            "--fp32"]) == 0  # fmt: skip
+    assert "the mean of iterations 1, 2" in capsys.readouterr().out
+    a, b, mean = load_checkpoint(first), load_checkpoint(second), load_checkpoint(out)
+    assert mean["weights_only"] and mean["iteration"] == 2 and "eval" not in mean
+    assert [s["iteration"] for s in mean["averaged_from"]] == [1, 2]
+    moved = 0
+    for k, v in mean["policy"].items():
+        if v.is_floating_point():
+            torch.testing.assert_close(v, ((a["policy"][k].double() + b["policy"][k].double()) / 2).to(v.dtype))
+            assert v.dtype == a["policy"][k].dtype  # float32 weights, float64 normaliser counts
+            moved += int(not torch.equal(a["policy"][k], b["policy"][k]))
+        else:
+            assert torch.equal(v, b["policy"][k])
+    assert moved > 10, "the two iterates should differ, or the mean tests nothing"
+    policy_from_checkpoint(mean, "cpu")  # loads strictly: evaluate and --base-checkpoint take it
+
+    other = make_config("base", "small", num_envs=2, iterations=1)
+    other.ppo.horizon, other.evaluation.every = 4, 0
+    other.policy.output_hidden = (32,)
+    Trainer(other, walk, "cpu", tmp_path / "wide", progress=False).train()
+    assert export_cli.main(["--checkpoint", str(second), "--checkpoint", str(tmp_path / "wide"), "--weights",
+                            str(tmp_path / "bad.pt")]) == 2  # fmt: skip
+    err = capsys.readouterr().err
+    assert "latest.pt" in err and "policy config differs" in err
+    assert not (tmp_path / "bad.pt").exists()

@@ -108,7 +108,7 @@ def load_policy_weights(policy: ActorCritic, ckpt: dict, hint: str = "") -> None
 
 # What a weights-only file keeps: enough to evaluate, mine, fine-tune from, and report.
 WEIGHTS_KEYS = ("config", "obs_shapes", "action_dim", "is_moe", "motion_specs", "motion_manifest", "iteration",
-                "env_steps", "train_seconds", "eval", "base_checkpoint")  # fmt: skip
+                "env_steps", "train_seconds", "eval", "base_checkpoint", "averaged_from")  # fmt: skip
 
 
 def weights_only(ckpt: dict, half: bool = True) -> dict:
@@ -129,3 +129,54 @@ def save_weights(ckpt: dict, path: str | Path, half: bool = True) -> Path:
     with atomic_path(path, suffix=".pt") as tmp:
         torch.save(weights_only(ckpt, half), tmp)
     return path
+
+
+def average_checkpoints(ckpts: list[dict]) -> dict:
+    """The mean of several checkpoints' policy weights (checkpoint averaging), as a weights-only
+    checkpoint: nearby iterates of one run average out the noise of their last updates.
+
+    Every floating-point tensor (the normalisers' statistics too) is averaged in float64 and kept
+    in the widest input dtype; integer tensors must agree. The checkpoints must share the policy
+    architecture, the observation shapes and the stage. The config, counters and motion manifest
+    are the latest (highest iteration) checkpoint's; its in-training evaluation is dropped, since
+    it scored other weights; ``averaged_from`` lists the sources."""
+    if not ckpts:
+        raise ValueError("average_checkpoints needs at least one checkpoint")
+    latest = max(ckpts, key=lambda c: int(c.get("iteration", 0)))
+    ref_where = latest.get("path", "checkpoint")
+    for c in ckpts:
+        where = c.get("path", "checkpoint")
+        if bool(c["is_moe"]) != bool(latest["is_moe"]):
+            raise CheckpointError(where, f"{'a MoE' if c['is_moe'] else 'a base'} policy cannot be averaged with "
+                                         f"{ref_where}'s")  # fmt: skip
+        if c["config"].get("policy") != latest["config"].get("policy"):
+            raise CheckpointError(where, f"its policy config differs from {ref_where}'s; only checkpoints of one "
+                                         "policy architecture can be averaged")  # fmt: skip
+        if {k: tuple(v) for k, v in c["obs_shapes"].items()} != {k: tuple(v) for k, v in latest["obs_shapes"].items()}:
+            raise CheckpointError(where, f"observation shapes {c['obs_shapes']} differ from {ref_where}'s")
+        if set(c["policy"]) != set(latest["policy"]):
+            diff = sorted(set(c["policy"]) ^ set(latest["policy"]))
+            raise CheckpointError(where, f"policy keys differ from {ref_where}'s: {', '.join(diff[:6])}")
+        for k, v in latest["policy"].items():
+            if c["policy"][k].shape != v.shape:
+                raise CheckpointError(where, f"{k} has shape {tuple(c['policy'][k].shape)}, {ref_where} {tuple(v.shape)}")
+    policy = {}
+    for k, ref in latest["policy"].items():
+        values = [c["policy"][k] for c in ckpts]
+        if ref.is_floating_point():
+            dtype = values[0].dtype
+            for v in values[1:]:
+                dtype = torch.promote_types(dtype, v.dtype)
+            policy[k] = (sum(v.double() for v in values) / len(values)).to(dtype)
+        else:
+            for c, v in zip(ckpts, values, strict=True):
+                if not torch.equal(v, ref):
+                    raise CheckpointError(c.get("path", "checkpoint"), f"{k} (not floating point) differs from "
+                                                                       f"{ref_where}'s and cannot be averaged")  # fmt: skip
+            policy[k] = ref
+    out = weights_only(dict(latest, policy=policy), half=False)
+    out.pop("eval", None)
+    out["averaged_from"] = [{"path": str(c.get("path", "")), "iteration": int(c.get("iteration", 0)),
+                             "env_steps": int(c.get("env_steps", 0))} for c in ckpts]  # fmt: skip
+    out["path"] = f"mean of {len(ckpts)} checkpoints"
+    return out
