@@ -66,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     source = f"iteration {ckpt.get('iteration')}"
-    if "averaged_from" in ckpt and len(ckpts) > 1:
+    if len(ckpts) > 1:
         source = "the mean of iterations " + ", ".join(str(a["iteration"]) for a in ckpt["averaged_from"])
     for path in written:
         print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB, {source})")

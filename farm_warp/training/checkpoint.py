@@ -7,6 +7,7 @@ counts, every RNG state, the env's state, the training config and the motion man
 
 from __future__ import annotations
 
+import functools
 import warnings
 from pathlib import Path
 
@@ -154,26 +155,19 @@ def average_checkpoints(ckpts: list[dict]) -> dict:
                                          "policy architecture can be averaged")  # fmt: skip
         if {k: tuple(v) for k, v in c["obs_shapes"].items()} != {k: tuple(v) for k, v in latest["obs_shapes"].items()}:
             raise CheckpointError(where, f"observation shapes {c['obs_shapes']} differ from {ref_where}'s")
-        if set(c["policy"]) != set(latest["policy"]):
-            diff = sorted(set(c["policy"]) ^ set(latest["policy"]))
-            raise CheckpointError(where, f"policy keys differ from {ref_where}'s: {', '.join(diff[:6])}")
-        for k, v in latest["policy"].items():
-            if c["policy"][k].shape != v.shape:
-                raise CheckpointError(where, f"{k} has shape {tuple(c['policy'][k].shape)}, {ref_where} {tuple(v.shape)}")
+        policy_from_checkpoint(c, "cpu")  # every key and shape, strictly (names the file)
     policy = {}
     for k, ref in latest["policy"].items():
         values = [c["policy"][k] for c in ckpts]
         if ref.is_floating_point():
-            dtype = values[0].dtype
-            for v in values[1:]:
-                dtype = torch.promote_types(dtype, v.dtype)
+            dtype = functools.reduce(torch.promote_types, (v.dtype for v in values))
             policy[k] = (sum(v.double() for v in values) / len(values)).to(dtype)
-        else:
-            for c, v in zip(ckpts, values, strict=True):
-                if not torch.equal(v, ref):
-                    raise CheckpointError(c.get("path", "checkpoint"), f"{k} (not floating point) differs from "
-                                                                       f"{ref_where}'s and cannot be averaged")  # fmt: skip
-            policy[k] = ref
+            continue
+        for c, v in zip(ckpts, values, strict=True):
+            if not torch.equal(v, ref):
+                raise CheckpointError(c.get("path", "checkpoint"), f"{k} (not floating point) differs from "
+                                                                   f"{ref_where}'s and cannot be averaged")  # fmt: skip
+        policy[k] = ref
     out = weights_only(dict(latest, policy=policy), half=False)
     out.pop("eval", None)
     out["averaged_from"] = [{"path": str(c.get("path", "")), "iteration": int(c.get("iteration", 0)),
