@@ -45,11 +45,15 @@ def test_lying_on_the_ground_fits_the_training_buffers(embedded_library):
 
 def test_a_crumpled_fall_fits_the_evaluation_buffers(embedded_library):
     """Random absolute targets crumple the humanoids onto the ground (the failed clips of an
-    evaluation, which plays on after a fall): the evaluation env's buffers hold them."""
-    cfg = evaluation_env_config(EnvConfig(), num_envs=8, speed=1.0)
+    evaluation, which plays on after a fall): the evaluation env's buffers hold them. Which
+    world crumples worst, and when, is chaotic (it changed with the CPU: 8 worlds x 60 steps
+    stayed under 256 rows on one machine), so 16 worlds play 150 steps: measured 463 rows at most
+    in one world, first above training's 256 at step 44."""
+    n = 16
+    cfg = evaluation_env_config(EnvConfig(), num_envs=n, speed=1.0)
     env = TrackingEnv(cfg, embedded_library, "cpu")
-    env.reset(clips=torch.arange(8))
+    env.reset(clips=torch.arange(n) % embedded_library.num_clips)
     g = torch.Generator().manual_seed(0)
-    contacts, rows, overflow = _run(env, lambda s: torch.rand(8, sk.NUM_DOFS, generator=g) * 2 - 1, 60)
-    assert rows > EnvConfig().sim.njmax, "no fall exceeded training's constraint rows"
+    contacts, rows, overflow = _run(env, lambda s: torch.rand(n, sk.NUM_DOFS, generator=g) * 2 - 1, 150)
+    assert rows > EnvConfig().sim.njmax, f"no fall exceeded training's constraint rows ({rows} at most)"
     assert overflow == 0, f"overflow flags {overflow:#x} ({contacts} contacts, {rows} rows in one world)"
