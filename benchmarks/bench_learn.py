@@ -44,7 +44,8 @@ def summarize(case: str, out: Path, target: float, minutes: float, device: str) 
     number = lambda r, k: round(float(r[k]), 1) if r.get(k) else None  # noqa: E731
     return {
         "bench": "learn", "case": case, "device": device_name(device), "preset": cfg["preset"],
-        "envs": cfg["env"]["num_envs"], "clips": len(ckpt["motion_manifest"]), "target_success": target,
+        "envs": cfg["env"]["num_envs"], "weight_average_decay": cfg.get("weight_average_decay", 0.0),
+        "clips": len(ckpt["motion_manifest"]), "target_success": target,
         "budget_min": minutes, "reached": hit is not None,
         "minutes_to_target": number(hit, "time/train_min") if hit else None,
         "env_steps_to_target": int(float(hit["env_steps"])) if hit else None,

@@ -7,12 +7,14 @@
 #   bash benchmarks/run_learn.sh all46 [MIN]   embedded + ASAP (46 clips): target 90%, 20 min budget
 #
 # MIN caps this segment's minutes (default: the whole budget). INIT=CKPT starts a new run from
-# that checkpoint's policy (its training minutes count toward the budget). A run continues from
-# runs/learn_<case> when it holds a checkpoint (same machine), else from the parts of one a
-# previous call brought back and the next one carried in ($CARRY/<case>_latest.pt.part*,
-# with $CARRY/<case>_progress.csv); else it starts fresh. Out: <case>.jsonl (bench_learn's
-# line), <case>_progress.csv, <case>.log, <case>_latest.pt.part* (< 16 MB each; PARTS=0: none)
-# and <case>_best_weights.pt (float16, the best evaluation's policy; WEIGHTS=0: none).
+# that checkpoint's policy (its training minutes count toward the budget). AVERAGE=DECAY
+# evaluates and saves a moving average of the weights (--set weight_average_decay=DECAY).
+# A run continues from runs/learn_<case> when it holds a checkpoint (same machine), else from
+# the parts of one a previous call brought back and the next one carried in
+# ($CARRY/<case>_latest.pt.part*, with $CARRY/<case>_progress.csv); else it starts fresh.
+# Out: <case>.jsonl (bench_learn's line), <case>_progress.csv, <case>.log,
+# <case>_latest.pt.part* (< 16 MB each; PARTS=0: none) and <case>_best_weights.pt (float16,
+# the best evaluation's policy; WEIGHTS=0: none).
 set -u
 cd "$(dirname "$0")/.."
 case_name=${1:?usage: run_learn.sh walk|asap|all46 [MIN]}
@@ -43,8 +45,10 @@ elif [ -n "${INIT:-}" ]; then  # a new run from a policy, e.g. INIT=checkpoints/
 fi
 stop=()
 [ -n "$segment" ] && stop=(--stop-after "$segment")
+average=()
+[ -n "${AVERAGE:-}" ] && average=(--set "weight_average_decay=$AVERAGE")
 start=$(date +%s)
-python benchmarks/bench_learn.py --case "$case_name" --out "$run" "${resume[@]}" "${args[@]}" "${stop[@]}" \
+python benchmarks/bench_learn.py --case "$case_name" --out "$run" "${resume[@]}" "${args[@]}" "${stop[@]}" "${average[@]}" \
   2> >(tr '\r' '\n' | grep -v '^\s*$' > "$out/$case_name.log") | tee -a "$out/$case_name.jsonl"
 echo "== $case_name: exit ${PIPESTATUS[0]} after $(( $(date +%s) - start )) s"
 cp "$run/progress.csv" "$out/${case_name}_progress.csv" 2>/dev/null

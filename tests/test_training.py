@@ -11,6 +11,7 @@ from farm_warp.policy.actor_critic import ActorCritic
 from farm_warp.training.checkpoint import CheckpointError, load_checkpoint, policy_from_checkpoint
 from farm_warp.training.config import make_config
 from farm_warp.training.runner import Trainer
+from farm_warp.training.weight_average import WeightAverage
 
 
 def _tiny(stage="base", envs=4, horizon=8, **kw):
@@ -44,19 +45,37 @@ def test_training_makes_the_evaluation_survive_longer(embedded_library, tmp_path
     assert (tmp_path / "checkpoints" / "best.pt").exists()
 
 
-def test_resume_continues_exactly(embedded_library, tmp_path):
+@pytest.mark.parametrize("average", [0.0, 0.5], ids=["raw-weights", "averaged-weights"])
+def test_resume_continues_exactly(embedded_library, tmp_path, average):
     motions = embedded_library.select(["walk", "kick", "jump"])
-    straight = Trainer(_tiny(iterations=4), motions, "cpu", tmp_path / "a", progress=False)
+
+    def tiny(iterations):
+        cfg = _tiny(iterations=iterations)
+        cfg.weight_average_decay = average
+        return cfg
+
+    straight = Trainer(tiny(4), motions, "cpu", tmp_path / "a", progress=False)
     straight.train()
-    first = Trainer(_tiny(iterations=2), motions, "cpu", tmp_path / "b", progress=False)
+    first = Trainer(tiny(2), motions, "cpu", tmp_path / "b", progress=False)
     first.train()
     ckpt = load_checkpoint(tmp_path / "b")
     assert ckpt["iteration"] == 2
-    cfg = _tiny(iterations=4)
-    resumed = Trainer(cfg, motions, "cpu", tmp_path / "b", resume=ckpt, progress=False)
+    resumed = Trainer(tiny(4), motions, "cpu", tmp_path / "b", resume=ckpt, progress=False)
     resumed.train()
     for (k, a), b in zip(straight.policy.state_dict().items(), resumed.policy.state_dict().values(), strict=True):
         assert torch.equal(a, b), f"{k} differs after resume"
+    if average:  # the average resumes too, and is what the checkpoint calls its policy
+        for (k, a), b in zip(straight.average.model.state_dict().items(),
+                             resumed.average.model.state_dict().values(), strict=True):  # fmt: skip
+            assert torch.equal(a, b), f"averaged {k} differs after resume"
+        saved = load_checkpoint(tmp_path / "b")
+        loaded = policy_from_checkpoint(saved, "cpu").state_dict()
+        for k, v in resumed.average.model.state_dict().items():
+            assert torch.equal(loaded[k], v), f"the checkpoint's policy is not the average ({k})"
+        moved = [k for k, v in saved["policy_train"].items() if not torch.equal(v, saved["policy"][k])]
+        assert moved, "the average equals the raw weights: it never averaged"
+    else:
+        assert "policy_train" not in ckpt and straight.average is None
     for k, v in straight.env.state_dict().items():
         assert torch.equal(v, resumed.env.state_dict()[k]), k
     a_rows = list(csv.DictReader(open(tmp_path / "a" / "progress.csv")))
@@ -65,6 +84,32 @@ def test_resume_continues_exactly(embedded_library, tmp_path):
     for ra, rb in zip(a_rows, b_rows, strict=True):  # the same numbers, timings aside
         for key in ("train/reward", "loss/actor_loss", "loss/critic_loss", "episode/length"):
             assert ra[key] == rb[key], (ra["iteration"], key)
+    assert a_rows[-1]["eval/mpjpe_g_all_mm"] == b_rows[-1]["eval/mpjpe_g_all_mm"]  # the final policy's pass
+
+
+def test_weight_average_is_the_exponential_mean_of_the_iterates():
+    torch.manual_seed(0)
+    net = torch.nn.Sequential(torch.nn.Linear(3, 4), torch.nn.BatchNorm1d(4))  # float and integer buffers
+    average = WeightAverage(net, 0.75)
+    expected = {k: v.clone().double() for k, v in net.state_dict().items()}
+    for _ in range(3):
+        with torch.no_grad():
+            for p in net.parameters():
+                p.add_(torch.randn_like(p))
+        net(torch.randn(5, 3))  # training mode: moves the running statistics and the batch count
+        average.update(net)
+        for k, v in net.state_dict().items():
+            expected[k] = 0.75 * expected[k] + 0.25 * v.double() if v.is_floating_point() else v.clone()
+    for k, v in average.model.state_dict().items():
+        if v.is_floating_point():
+            torch.testing.assert_close(v.double(), expected[k], rtol=1e-6, atol=1e-6, msg=k)
+        else:
+            assert torch.equal(v, expected[k]), k
+    assert not torch.equal(average.model[0].weight, net[0].weight), "the average must not follow the raw weights"
+    assert not any(p.requires_grad for p in average.model.parameters())
+    for bad in (0.0, 1.0, -0.5):
+        with pytest.raises(ValueError, match="decay"):
+            WeightAverage(net, bad)
 
 
 def test_nan_actions_stop_training_before_the_update(embedded_library, tmp_path):

@@ -3,6 +3,8 @@
 A checkpoint holds the policy (and normalisers), the optimisers, the iteration and env-step
 counts, every RNG state, the env's state, the training config and the motion manifest, so
 ``--resume`` continues a run exactly and ``evaluate`` rebuilds the policy from it alone.
+With weight averaging (``weight_average_decay``) ``policy`` is the average, the weights that
+were evaluated, and ``policy_train`` the raw weights that training continues from.
 """
 
 from __future__ import annotations

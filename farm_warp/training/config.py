@@ -52,6 +52,9 @@ class TrainConfig:
     checkpoint_every: int = 25
     time_limit_min: float | None = None  # stop once this many minutes are trained (across resumes)
     keep_checkpoints: bool = False  # also keep iter_<n>.pt every checkpoint_every (default: latest and best)
+    # Per-iteration decay of an average of the policy's weights (training/weight_average.py) that is
+    # evaluated and saved as the run's policy; 0: the raw weights. 0.9 averages about 10 iterations.
+    weight_average_decay: float = 0.0
     seed: int = 0
     env: EnvConfig = field(default_factory=EnvConfig)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
@@ -74,6 +77,8 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.stage must be 'base' or 'farm', got {self.stage!r}")
         if self.iterations < 1 or self.checkpoint_every < 1:
             raise ValueError("iterations and checkpoint_every must be >= 1")
+        if not 0.0 <= self.weight_average_decay < 1.0:
+            raise ValueError(f"TrainConfig.weight_average_decay must lie in [0, 1), got {self.weight_average_decay}")
         if self.time_limit_min is not None and not self.time_limit_min > 0:
             raise ValueError(f"the time limit must be positive minutes, got {self.time_limit_min}")
         self.env.validate()

@@ -13,11 +13,13 @@ from farm_warp import skeleton as sk
 from farm_warp.env import TrackingEnv
 from farm_warp.motion.library import MotionLibrary
 from farm_warp.policy.actor_critic import ActorCritic
+from farm_warp.policy.moe import load_strict
 from farm_warp.ppo import PPO, RolloutStorage
 from farm_warp.training.checkpoint import CheckpointError, load_policy_weights, save_checkpoint
 from farm_warp.training.config import TrainConfig
 from farm_warp.training.logger import RunLogger
 from farm_warp.training.monitor import score
+from farm_warp.training.weight_average import WeightAverage
 from farm_warp.utils.configs import to_dict
 from farm_warp.utils.distributed import SINGLE, Dist
 from farm_warp.utils.progress import progress_bar
@@ -84,6 +86,11 @@ class Trainer:
             self._restore(resume)
         elif init is not None:
             self._init_from(init)
+        self.average = None  # the evaluated and saved weights, when averaging (cfg.weight_average_decay)
+        if cfg.weight_average_decay > 0:
+            self.average = WeightAverage(self.policy, cfg.weight_average_decay)
+            if resume is not None and "policy_train" in resume:  # it saved the average as its policy
+                load_strict(self.average.model, resume["policy"], "the checkpoint's averaged policy")
         self.obs = self.env.obs
         self.logger = None
         if dist.is_main:
@@ -149,6 +156,8 @@ class Trainer:
         update = self.ppo.update(self.storage, self.bootstrap_values())
         if self.cfg.stage == "base":  # the fine-tuning stages keep the base's observation statistics
             self.policy.update_normalizers(self.storage.obs, self.dist)
+        if self.average is not None:
+            self.average.update(self.policy)
         self._sync()
         t2 = time.perf_counter()
         self.storage.clear()
@@ -174,6 +183,11 @@ class Trainer:
         return values
 
     # ------------------------------------------------------------------ evaluation
+    @property
+    def evaluated_policy(self) -> ActorCritic:
+        """The weights the evaluation judges and checkpoints hold as ``policy``: the average, if any."""
+        return self.average.model if self.average is not None else self.policy
+
     def _evaluate(self, reweight: bool = True) -> dict[str, float]:
         """The deterministic pass (rank 0), then every rank's clip weights and the stop decision."""
         t0 = time.perf_counter()
@@ -183,7 +197,7 @@ class Trainer:
         # Rank 0's decisions, shared by every rank (all of them must take part in the next save).
         shared = torch.zeros(n + 2, dtype=torch.float64, device=self.device)
         if self.monitor is not None:
-            values = self.monitor.evaluate(self.policy, speed=self.cfg.evaluation_speed)
+            values = self.monitor.evaluate(self.evaluated_policy, speed=self.cfg.evaluation_speed)
             self.last_eval = values
             target = self.cfg.evaluation.target_success
             shared[:n] = torch.as_tensor(self.monitor.clip_weights())
@@ -292,7 +306,7 @@ class Trainer:
             return None
         payload = {
             "config": to_dict(self.cfg),
-            "policy": self.policy.state_dict(),
+            "policy": self.evaluated_policy.state_dict(),  # what evaluate, export and --init-from load
             "ppo": self.ppo.state_dict(),
             "iteration": self.iteration,
             "env_steps": self.env_steps,
@@ -309,6 +323,8 @@ class Trainer:
             "best_score": list(self.best_score) if self.best_score is not None else None,
             "eval": dict(self.last_eval),
         }
+        if self.average is not None:  # the optimiser's own weights, which --resume continues from
+            payload["policy_train"] = self.policy.state_dict()
         ckpt_dir = self.out_dir / "checkpoints"
         path = save_checkpoint(ckpt_dir / "latest.pt", payload)
         if self.cfg.keep_checkpoints and self.iteration % self.cfg.checkpoint_every == 0:
@@ -327,9 +343,7 @@ class Trainer:
                 [(m["name"], m["sha256_16"]) for m in self.manifest]:  # fmt: skip
             raise CheckpointError(where, "was trained on other motions than the ones given now (the motion "
                                          "manifests differ); resume with the same --motions")  # fmt: skip
-        from farm_warp.policy.moe import load_strict
-
-        load_strict(self.policy, ckpt["policy"], "the checkpoint's policy")
+        load_strict(self.policy, ckpt.get("policy_train", ckpt["policy"]), "the checkpoint's policy")
         if self.cfg.uses_moe and self.cfg.policy.moe.freezes_base:
             self.policy.freeze_base()
         self.ppo.load_state_dict(ckpt["ppo"])

@@ -1,0 +1,38 @@
+"""An exponential moving average of the policy's weights: the policy a run evaluates and saves.
+
+PPO's last few updates leave noise in the weights. Two iterates of the shipped base's run, 16
+iterations apart, each failed a different 9 of the 46 clips, and their mean beat both by 4-9
+points of success (README, "Shipped base"). Averaging the iterates as training goes gives that
+averaging at every evaluation, with no extra env-steps. The rollouts and the PPO update keep
+the raw weights (the average is not on-policy); the evaluation, the clip re-weighting, best.pt
+and the checkpoint's ``policy`` are the average's.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+from torch import nn
+
+
+class WeightAverage:
+    """``average <- decay * average + (1 - decay) * weights`` after every update, for every
+    floating-point parameter and buffer (the normalisers' statistics too); other tensors are
+    copied. It starts at the policy's weights when it is made."""
+
+    def __init__(self, policy: nn.Module, decay: float):
+        if not 0.0 < decay < 1.0:
+            raise ValueError(f"the weight average's decay must lie in (0, 1), got {decay}")
+        self.decay = decay
+        self.model = copy.deepcopy(policy).requires_grad_(False)
+
+    @torch.no_grad()
+    def update(self, policy: nn.Module) -> None:
+        current = policy.state_dict()
+        for key, average in self.model.state_dict().items():
+            value = current[key]
+            if average.is_floating_point():
+                average.lerp_(value.to(average.dtype), 1.0 - self.decay)
+            else:
+                average.copy_(value)
