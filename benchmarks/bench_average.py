@@ -3,7 +3,7 @@ averages of several decays, each played over every clip deterministically.
 
     python benchmarks/bench_average.py --clips walk --iterations 40 --every 5 --seed 0
     python benchmarks/bench_average.py --motions embedded ../shared/data/asap_smpl \\
-        --init-from checkpoints/base_fast.pt --preset fast --iterations 60 --every 10   # GPU
+        --init-from checkpoints/base_fast.pt --iterations 60 --every 10   # GPU, in the file's config
 
 The run itself trains the raw weights (no re-weighting of clips, no averaging of its own), so
 every policy is judged on the same iterates: the comparison is free of seed noise. One JSON
@@ -37,7 +37,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--clips", nargs="+", metavar="CLIP", help="only these clips")
     p.add_argument("--preset", choices=PRESETS, default="small", help="recipe (default: small)")
     p.add_argument("--num-envs", type=positive_int, help="parallel envs (default: 32 for small, else the preset's)")
-    p.add_argument("--init-from", metavar="CKPT", help="start from this checkpoint's policy, in its config")
+    p.add_argument("--init-from", metavar="CKPT", help="start from this checkpoint's policy, in its config "
+                                                       "(--preset is then ignored)")
     p.add_argument("--iterations", type=positive_int, default=40)
     p.add_argument("--every", type=positive_int, default=5, help="iterations between evaluations")
     p.add_argument("--decays", type=float, nargs="+", default=[0.8, 0.9, 0.95])
@@ -55,10 +56,13 @@ def main(argv: list[str] | None = None) -> int:
     else:
         cfg = make_config("base", args.preset, num_envs=args.num_envs or (32 if args.preset == "small" else None),
                           seed=args.seed)  # fmt: skip
-    if args.num_envs and init is not None:
+    if args.num_envs and init is not None:  # as farm_warp.train does: the same minibatch size
+        size = cfg.env.num_envs * cfg.ppo.horizon // cfg.ppo.minibatches
         cfg.env.num_envs = args.num_envs
-    cfg.evaluation.every = 0  # this script evaluates; the run neither re-weights clips nor averages
-    cfg.weight_average_decay = 0.0
+        cfg.ppo.minibatches = max(args.num_envs * cfg.ppo.horizon // size, 1)
+    # This script evaluates and stops; the run neither re-weights clips nor averages by itself.
+    cfg.evaluation.every, cfg.evaluation.target_success = 0, None
+    cfg.time_limit_min, cfg.weight_average_decay = None, 0.0
     with tempfile.TemporaryDirectory() as out:
         trainer = Trainer(cfg, motions, device, out, progress=False, init=init)
         evaluator = ClipEvaluator(trainer.env.motions, device, cfg.env)
@@ -72,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
                     average.update(trainer.policy)
             if it % args.every and it != args.iterations:
                 continue
-            record = {**common, "iteration": it, "env_steps": trainer.env_steps}
+            record = {**common, "iteration": trainer.iteration, "env_steps": trainer.env_steps}
             policies = {"raw": trainer.policy, **{f"average_{d:g}": a.model for d, a in averages.items()}}
             for name, policy in policies.items():
                 values = summary_values(evaluator.run(policy, speed=1.0))

@@ -242,7 +242,8 @@ def test_expert_usage_against_speed(tmp_path):
 
 def test_the_shipped_base_tracker_loads_and_tracks_a_clip(tmp_path):
     """checkpoints/base_fast.pt is what the README's first evaluation runs: it must load with this
-    code and still track the embedded walk (on CPU: 103 mm mean, never above 0.16 m)."""
+    code and still track the embedded walk (on CPU: 103 mm mean and 0.15 m at most on one machine,
+    120 mm and 0.25 m on another: a deterministic rollout changes with the CPU)."""
     from pathlib import Path
 
     shipped = Path(__file__).resolve().parent.parent / "checkpoints" / "base_fast.pt"

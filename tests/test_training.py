@@ -8,7 +8,7 @@ import torch
 
 from farm_warp import train as train_cli
 from farm_warp.policy.actor_critic import ActorCritic
-from farm_warp.training.checkpoint import CheckpointError, load_checkpoint, policy_from_checkpoint
+from farm_warp.training.checkpoint import CheckpointError, load_checkpoint, policy_from_checkpoint, weights_only
 from farm_warp.training.config import make_config
 from farm_warp.training.runner import Trainer
 from farm_warp.training.weight_average import WeightAverage
@@ -74,6 +74,11 @@ def test_resume_continues_exactly(embedded_library, tmp_path, average):
             assert torch.equal(loaded[k], v), f"the checkpoint's policy is not the average ({k})"
         moved = [k for k, v in saved["policy_train"].items() if not torch.equal(v, saved["policy"][k])]
         assert moved, "the average equals the raw weights: it never averaged"
+        assert "policy_train" not in weights_only(saved)
+        judged = resumed.last_eval["eval/mpjpe_g_all_mm"]  # the final pass: the average's, not the raw weights'
+        again = {name: resumed.monitor.evaluate(net)["eval/mpjpe_g_all_mm"]
+                 for name, net in (("average", resumed.average.model), ("raw", resumed.policy))}  # fmt: skip
+        assert judged == again["average"] != again["raw"], (judged, again)
     else:
         assert "policy_train" not in ckpt and straight.average is None
     for k, v in straight.env.state_dict().items():

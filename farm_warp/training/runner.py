@@ -91,6 +91,11 @@ class Trainer:
             self.average = WeightAverage(self.policy, cfg.weight_average_decay)
             if resume is not None and "policy_train" in resume:  # it saved the average as its policy
                 load_strict(self.average.model, resume["policy"], "the checkpoint's averaged policy")
+        if resume is not None and dist.is_main and (self.average is not None) != ("policy_train" in resume):
+            warnings.warn(f"{resume.get('path', 'checkpoint')}: " + (
+                "saved without weight averaging: the average starts from its weights now" if self.average else
+                "saved with weight averaging, resumed without: training goes on from its raw weights and the "
+                "average is dropped (its best score came from the average)"), stacklevel=2)  # fmt: skip
         self.obs = self.env.obs
         self.logger = None
         if dist.is_main:
@@ -343,7 +348,8 @@ class Trainer:
                 [(m["name"], m["sha256_16"]) for m in self.manifest]:  # fmt: skip
             raise CheckpointError(where, "was trained on other motions than the ones given now (the motion "
                                          "manifests differ); resume with the same --motions")  # fmt: skip
-        load_strict(self.policy, ckpt.get("policy_train", ckpt["policy"]), "the checkpoint's policy")
+        raw = "policy_train" if "policy_train" in ckpt else "policy"  # the raw weights, when it averaged
+        load_strict(self.policy, ckpt[raw], f"the checkpoint's {raw}")
         if self.cfg.uses_moe and self.cfg.policy.moe.freezes_base:
             self.policy.freeze_base()
         self.ppo.load_state_dict(ckpt["ppo"])
