@@ -24,7 +24,7 @@ from common import default_device, device_name, emit  # noqa: E402
 from farm_warp.evaluation.rollout import ClipEvaluator  # noqa: E402
 from farm_warp.motion.sources import load_motions  # noqa: E402
 from farm_warp.training.checkpoint import checkpoint_config, load_checkpoint  # noqa: E402
-from farm_warp.training.config import PRESETS, make_config  # noqa: E402
+from farm_warp.training.config import PRESETS, make_config, set_num_envs  # noqa: E402
 from farm_warp.training.monitor import summary_values  # noqa: E402
 from farm_warp.training.runner import Trainer  # noqa: E402
 from farm_warp.training.weight_average import WeightAverage  # noqa: E402
@@ -57,9 +57,7 @@ def main(argv: list[str] | None = None) -> int:
         cfg = make_config("base", args.preset, num_envs=args.num_envs or (32 if args.preset == "small" else None),
                           seed=args.seed)  # fmt: skip
     if args.num_envs and init is not None:  # as farm_warp.train does: the same minibatch size
-        size = cfg.env.num_envs * cfg.ppo.horizon // cfg.ppo.minibatches
-        cfg.env.num_envs = args.num_envs
-        cfg.ppo.minibatches = max(args.num_envs * cfg.ppo.horizon // size, 1)
+        set_num_envs(cfg, args.num_envs)
     # This script evaluates and stops; the run neither re-weights clips nor averages by itself.
     cfg.evaluation.every, cfg.evaluation.target_success = 0, None
     cfg.time_limit_min, cfg.weight_average_decay = None, 0.0

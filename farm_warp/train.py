@@ -111,7 +111,7 @@ def run(args, dist, device: str | None) -> int:
     from farm_warp.articulation.humanoid import resolve_device
     from farm_warp.motion.sources import load_motions
     from farm_warp.training.checkpoint import checkpoint_config, load_checkpoint
-    from farm_warp.training.config import make_config
+    from farm_warp.training.config import make_config, set_num_envs
     from farm_warp.utils.configs import apply_overrides
 
     device = str(resolve_device(device))
@@ -148,9 +148,7 @@ def run(args, dist, device: str | None) -> int:
         if args.iterations:
             cfg.iterations = args.iterations
         if init is not None and args.num_envs:  # new episodes anyway: any count, same minibatch size
-            size = cfg.env.num_envs * cfg.ppo.horizon // cfg.ppo.minibatches
-            cfg.env.num_envs = args.num_envs
-            cfg.ppo.minibatches = max(args.num_envs * cfg.ppo.horizon // size, 1)
+            set_num_envs(cfg, args.num_envs)
         if resume is not None and args.out is None:
             out = Path(resume["path"]).parent.parent  # runs/x/checkpoints/latest.pt -> runs/x
         specs = args.motions or source.get("motion_specs") or None

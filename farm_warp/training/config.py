@@ -119,6 +119,14 @@ def make_config(stage: Stage, preset: str, *, num_envs: int | None = None, itera
     return cfg
 
 
+def set_num_envs(cfg: TrainConfig, num_envs: int) -> None:
+    """Another env count for a config (a run started from a checkpoint's): the minibatches keep
+    their size, so the recipe's gradient steps stay what they were."""
+    size = cfg.env.num_envs * cfg.ppo.horizon // cfg.ppo.minibatches
+    cfg.env.num_envs = num_envs
+    cfg.ppo.minibatches = _minibatches(num_envs, cfg.ppo.horizon, size)
+
+
 def _minibatches(num_envs: int, horizon: int, minibatch_size: int) -> int:
     return max(num_envs * horizon // minibatch_size, 1)
 

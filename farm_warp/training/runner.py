@@ -86,16 +86,7 @@ class Trainer:
             self._restore(resume)
         elif init is not None:
             self._init_from(init)
-        self.average = None  # the evaluated and saved weights, when averaging (cfg.weight_average_decay)
-        if cfg.weight_average_decay > 0:
-            self.average = WeightAverage(self.policy, cfg.weight_average_decay)
-            if resume is not None and "policy_train" in resume:  # it saved the average as its policy
-                load_strict(self.average.model, resume["policy"], "the checkpoint's averaged policy")
-        if resume is not None and dist.is_main and (self.average is not None) != ("policy_train" in resume):
-            warnings.warn(f"{resume.get('path', 'checkpoint')}: " + (
-                "saved without weight averaging: the average starts from its weights now" if self.average else
-                "saved with weight averaging, resumed without: training goes on from its raw weights and the "
-                "average is dropped (its best score came from the average)"), stacklevel=2)  # fmt: skip
+        self.average = self._make_average(resume)  # the evaluated and saved weights, when averaging
         self.obs = self.env.obs
         self.logger = None
         if dist.is_main:
@@ -372,6 +363,23 @@ class Trainer:
             warnings.warn(f"{where}: saved by {len(ranks)} processes, resumed by {self.dist.world_size}: the "
                           "networks and optimisers continue, the envs start new episodes", stacklevel=2)  # fmt: skip
         self.base_checkpoint_path = ckpt.get("base_checkpoint")
+
+    def _make_average(self, resume: dict | None) -> WeightAverage | None:
+        """The weight average (cfg.weight_average_decay), made after the policy is loaded; a resumed
+        run's own average when its checkpoint kept one (``policy_train`` beside it)."""
+        decay = self.cfg.weight_average_decay
+        average = WeightAverage(self.policy, decay) if decay > 0 else None
+        if resume is None:
+            return average
+        kept = "policy_train" in resume
+        if average is not None and kept:
+            load_strict(average.model, resume["policy"], "the checkpoint's averaged policy")
+        elif (average is not None or kept) and self.dist.is_main:
+            warnings.warn(f"{resume.get('path', 'checkpoint')}: " + (
+                "saved without weight averaging: the average starts from its weights now" if average else
+                "saved with weight averaging, resumed without: training goes on from its raw weights and the "
+                "average is dropped (its best score came from the average)"), stacklevel=3)  # fmt: skip
+        return average
 
     def _init_from(self, ckpt: dict) -> None:
         """Start from another run's policy and normalisers (a weights-only file will do) with fresh

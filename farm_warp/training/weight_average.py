@@ -35,6 +35,6 @@ class WeightAverage:
         for key, average in self.model.state_dict().items():
             value = current[key]
             if average.is_floating_point():
-                average.lerp_(value.to(average.dtype), 1.0 - self.decay)
+                average.lerp_(value, 1.0 - self.decay)  # a deep copy: the same dtypes
             else:
                 average.copy_(value)
