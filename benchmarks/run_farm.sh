@@ -5,6 +5,9 @@
 #   bash benchmarks/run_farm.sh mine                 the base plays the 46 clips at 1.25x -> runs/mine
 #   bash benchmarks/run_farm.sh train VARIANT [MIN]  fine-tune on the mined clips for MIN minutes of this
 #                                                    segment (default: the whole 10-minute budget)
+#   bash benchmarks/run_farm.sh sweep VARIANT...     train each variant in turn for BUDGET minutes, within one
+#                                                    device call: a variant that would not end inside
+#                                                    DEADLINE_S (default 580) s of the sweep's start is skipped
 #   bash benchmarks/run_farm.sh eval VARIANT...      evaluate the base and each variant at 1.0x, 1.25x, 1.5x
 #
 # BASE (default checkpoints/base_fast.pt) is the base checkpoint. A variant's run continues from
@@ -15,7 +18,7 @@
 # the evaluation tables).
 set -u
 cd "$(dirname "$0")/.."
-what=${1:?usage: run_farm.sh mine | train VARIANT [MIN] | eval VARIANT...}
+what=${1:?usage: run_farm.sh mine | train VARIANT [MIN] | sweep VARIANT... | eval VARIANT...}
 shift
 out=${OUT:-bench_out}
 carry=${CARRY:-.carry}
@@ -56,6 +59,19 @@ case $what in
     fi
     [ -f "$run/checkpoints/best.pt" ] && \
       python -m farm_warp.export --checkpoint "$run/checkpoints/best.pt" --weights "$out/farm_${variant}_weights.pt" ;;
+  sweep)
+    [ $# -ge 1 ] || { echo "usage: run_farm.sh sweep VARIANT..." >&2; exit 2; }
+    start=$(date +%s)
+    # A variant's wall time: its training minutes plus start-up, evaluations and export (~75 s
+    # with compiled kernels; the first one also compiles them).
+    need=$(awk -v m="${BUDGET:-10}" -v o="${OVERHEAD_S:-75}" 'BEGIN { printf "%d", 60 * m + o }')
+    for variant in "$@"; do
+      left=$(( ${DEADLINE_S:-580} - ($(date +%s) - start) ))
+      if [ "$left" -lt "$need" ]; then echo "== skip $variant: $left s left, it needs ~$need s"; continue; fi
+      t=$(date +%s)
+      bash benchmarks/run_farm.sh train "$variant"
+      echo "== farm $variant: $(( $(date +%s) - t )) s"
+    done ;;
   eval)
     [ $# -ge 1 ] || { echo "usage: run_farm.sh eval VARIANT..." >&2; exit 2; }
     checkpoints=(--checkpoint "$base")
