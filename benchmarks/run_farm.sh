@@ -8,6 +8,8 @@
 #   bash benchmarks/run_farm.sh sweep VARIANT...     train each variant in turn for BUDGET minutes, within one
 #                                                    device call: a variant that would not end inside
 #                                                    DEADLINE_S (default 580) s of the sweep's start is skipped
+#                                                    (the device's 10-minute calls; without such a
+#                                                    limit, set DEADLINE_S high)
 #   bash benchmarks/run_farm.sh eval VARIANT...      evaluate the base and each variant at 1.0x, 1.25x, 1.5x
 #
 # BASE (default checkpoints/base_fast.pt) is the base checkpoint. A variant's run continues from
