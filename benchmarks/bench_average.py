@@ -33,7 +33,8 @@ from farm_warp.utils.cli import non_negative_int, positive_int  # noqa: E402
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--motions", nargs="+", metavar="SPEC", help="motion specs as for farm_warp.train (default: embedded)")
+    p.add_argument("--motions", nargs="+", metavar="SPEC",
+                   help="motion specs as for farm_warp.train (default: embedded)")
     p.add_argument("--clips", nargs="+", metavar="CLIP", help="only these clips")
     p.add_argument("--preset", choices=PRESETS, default="small", help="recipe (default: small)")
     p.add_argument("--num-envs", type=positive_int, help="parallel envs (default: 32 for small, else the preset's)")

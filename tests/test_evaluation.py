@@ -153,6 +153,10 @@ def test_evaluate_cli_writes_tables_plots_and_usd(tiny_checkpoint, tmp_path, cap
     with Image.open(tmp_path / "video" / f"{name}_walk.gif") as gif:  # every 2nd frame, 1 + frames recorded
         walk = next(r for r in report_rows(out / f"clips_{name}.csv") if r[0] == "walk")
         assert gif.n_frames == (int(walk[2]) + 2) // 2 and gif.size[0] > 200
+    header = open(out / f"clips_{name}.csv").readline().strip().split(",")
+    survived, frames = int(walk[header.index("survived_frames")]), int(walk[header.index("frames")])
+    success = walk[header.index("success")] == "1"
+    assert 0 <= survived <= frames and (survived == frames) == success, (survived, frames, success)
     # the untrained policy fails every clip: the MPJPE over successful clips is null, the all-clip one is there
     total = summary["results"][name]["Total"]
     if total["success_rate"] == 0:

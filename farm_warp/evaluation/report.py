@@ -120,16 +120,17 @@ def comparison_table(new_label: str, old_label: str, new: dict, old: dict) -> st
 
 
 def write_clip_csv(results: list[ClipResult], path: Path) -> None:
-    fields = ["clip", "dataset", "frames", "survived_frames", "success", "fell", "max_mpjpe_g_m", "mpjpe_g_mm", "mpjpe_l_mm",
-              "vel_error_mm_per_frame", "acc_error_mm_per_frame2", "mean_joint_speed_m_s", "expert_share"]  # fmt: skip
+    fields = ["clip", "dataset", "frames", "survived_frames", "success", "fell", "max_mpjpe_g_m", "mpjpe_g_mm",
+              "mpjpe_l_mm", "vel_error_mm_per_frame", "acc_error_mm_per_frame2", "mean_joint_speed_m_s",
+              "expert_share"]  # fmt: skip
     with atomic_path(path, suffix=".csv") as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(fields)
         for r in results:
             share = "" if r.expert_share is None else " ".join(f"{x:.4f}" for x in r.expert_share)
-            w.writerow([r.name, r.dataset, r.frames, r.survived_frames, int(r.success), int(r.fell), f"{r.max_mpjpe_g:.4f}",
-                        f"{r.mpjpe_g:.2f}", f"{r.mpjpe_l:.2f}", f"{r.vel_error:.3f}", f"{r.acc_error:.3f}",
-                        f"{r.mean_joint_speed:.4f}", share])  # fmt: skip
+            w.writerow([r.name, r.dataset, r.frames, r.survived_frames, int(r.success), int(r.fell),
+                        f"{r.max_mpjpe_g:.4f}", f"{r.mpjpe_g:.2f}", f"{r.mpjpe_l:.2f}", f"{r.vel_error:.3f}",
+                        f"{r.acc_error:.3f}", f"{r.mean_joint_speed:.4f}", share])  # fmt: skip
 
 
 def json_safe(x):
