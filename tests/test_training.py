@@ -318,8 +318,10 @@ def test_init_from_a_weights_file_starts_a_new_run_where_the_policy_left_off(tmp
     assert export_cli.main(["--checkpoint", str(first), "--weights", str(tmp_path / "w.pt"), "--fp32"]) == 0
     weights = load_checkpoint(tmp_path / "w.pt")
     assert train_cli.main(["--init-from", str(tmp_path / "w.pt"), "--iterations", "3", "--out", str(second),
-                           *common]) == 0  # fmt: skip
+                           "--set", "policy.log_std=-3.0", *common]) == 0  # fmt: skip
     ckpt = load_checkpoint(second)
+    # the new run's exploration noise, not the one stored with the weights it started from
+    assert float(weights["policy"]["log_std"][0]) == -2.0 and torch.all(ckpt["policy"]["log_std"] == -3.0)
     assert ckpt["iteration"] == 3 and ckpt["env_steps"] == weights["env_steps"] + 4 * 2
     assert ckpt["train_seconds"] > weights["train_seconds"]
     rows = list(csv.DictReader(open(second / "progress.csv")))

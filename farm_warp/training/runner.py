@@ -86,6 +86,9 @@ class Trainer:
             self._restore(resume)
         elif init is not None:
             self._init_from(init)
+        # The exploration noise is this run's setting, not a learnt weight: without this, the
+        # buffer loaded from a checkpoint would silently override `--set policy.log_std=...`.
+        self.policy.log_std.fill_(cfg.policy.log_std)
         self.average = self._make_average(resume)  # the evaluated and saved weights, when averaging
         self.obs = self.env.obs
         self.logger = None
