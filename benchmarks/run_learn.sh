@@ -9,6 +9,8 @@
 # MIN caps this segment's minutes (default: the whole budget). INIT=CKPT starts a new run from
 # that checkpoint's policy (its training minutes count toward the budget). AVERAGE=DECAY
 # evaluates and saves a moving average of the weights (--set weight_average_decay=DECAY).
+# SET="KEY=VALUE ..." passes more config overrides (--set KEY=VALUE each), e.g.
+# SET=policy.log_std=-2.6 for less exploration noise than the preset's.
 # A run continues from runs/learn_<case> when it holds a checkpoint (same machine), else from
 # the parts of one a previous call brought back and the next one carried in
 # ($CARRY/<case>_latest.pt.part*, with $CARRY/<case>_progress.csv); else it starts fresh.
@@ -45,10 +47,11 @@ elif [ -n "${INIT:-}" ]; then  # a new run from a policy, e.g. INIT=checkpoints/
 fi
 stop=()
 [ -n "$segment" ] && stop=(--stop-after "$segment")
-average=()
-[ -n "${AVERAGE:-}" ] && average=(--set "weight_average_decay=$AVERAGE")
+overrides=()
+[ -n "${AVERAGE:-}" ] && overrides=(--set "weight_average_decay=$AVERAGE")
+for kv in ${SET:-}; do overrides+=(--set "$kv"); done
 start=$(date +%s)
-python benchmarks/bench_learn.py --case "$case_name" --out "$run" "${resume[@]}" "${args[@]}" "${stop[@]}" "${average[@]}" \
+python benchmarks/bench_learn.py --case "$case_name" --out "$run" "${resume[@]}" "${args[@]}" "${stop[@]}" "${overrides[@]}" \
   2> >(tr '\r' '\n' | grep -v '^\s*$' > "$out/$case_name.log") | tee -a "$out/$case_name.jsonl"
 echo "== $case_name: exit ${PIPESTATUS[0]} after $(( $(date +%s) - start )) s"
 cp "$run/progress.csv" "$out/${case_name}_progress.csv" 2>/dev/null
