@@ -74,6 +74,33 @@ def test_evaluation_numbers_are_the_metrics_of_what_was_simulated(embedded_libra
         assert r.vel_error == pytest.approx(1000 * float(metrics.velocity_error(full_sim, full_ref).mean()), rel=1e-4)
 
 
+def test_diagnostic_late_starts_and_sampled_noise(embedded_library):
+    """A clip started at frame s begins on the reference state of frame s and plays the frames
+    left; seeded exploration noise changes the rollout and repeats with its seed."""
+    from farm_warp.evaluation.rollout import ClipEvaluator
+    from farm_warp.policy.actor_critic import ActorCritic
+
+    motions = embedded_library.select(["walk", "dance_a"])
+    cfg = make_config("base", "small", num_envs=2)
+    torch.manual_seed(0)
+    policy = ActorCritic(cfg.policy, {"self": (358,), "targets": (15, 433), "terrain": (256,)}, 69)
+    evaluator = ClipEvaluator(motions, "cpu", cfg.env)
+    full = evaluator.run(policy, record={"walk"})
+    later = evaluator.run(policy, record={"walk"}, start_frames=[10, 20])
+    assert [r.frames for r in later] == [full[0].frames - 10, full[1].frames - 20]
+    start = later[0].trace
+    np.testing.assert_allclose(start["ref_pos"][0], full[0].trace["ref_pos"][10], atol=1e-4)
+    assert np.abs(start["sim_pos"][0] - start["ref_pos"][0]).max() < 1e-3
+    assert later[0].mpjpe_g != pytest.approx(full[0].mpjpe_g, rel=1e-3)
+    noisy, again = evaluator.run(policy, noise_seed=1), evaluator.run(policy, noise_seed=1)
+    assert [r.mpjpe_g for r in noisy] == [r.mpjpe_g for r in again]
+    assert all(n.mpjpe_g != pytest.approx(f.mpjpe_g, rel=1e-3) for n, f in zip(noisy, full, strict=True))
+    with pytest.raises(ValueError, match="dance_a"):
+        evaluator.run(policy, start_frames=[0, full[1].frames])
+    with pytest.raises(ValueError, match="one integer frame per clip"):
+        evaluator.run(policy, start_frames=[0])
+
+
 def _result(name, dataset, success, g, l, share=None):
     return ClipResult(name, dataset, 30, success, False, 0.1 if success else 0.9, g, l, 1.0, 2.0, 1.0, 30 if success else 12,
                       share)

@@ -1,4 +1,5 @@
 """Deterministic evaluation rollouts: every clip once from its first frame, one env per clip.
+(Diagnostics may start clips later, from the reference state, or sample training's exploration noise.)
 
 Used by ``python -m farm_warp.evaluate``, by training's evaluation and by mining. A clip
 fails, as in the paper, if its global MPJPE exceeds 0.5 m at any frame. Falls (the pelvis
@@ -84,12 +85,28 @@ class ClipEvaluator:
         self.env = TrackingEnv(evaluation_env_config(env_config or EnvConfig(), self.num_envs, 1.0), motions, device)
 
     def run(self, policy: ActorCritic | None, speed: float = 1.0, record: set[str] | None = None,
-            progress: bool = False) -> list[ClipResult]:  # fmt: skip
+            progress: bool = False, start_frames: list[int] | None = None,
+            noise_seed: int | None = None) -> list[ClipResult]:  # fmt: skip
         """``policy=None`` replays the reference itself (the simulated state is set onto it each
-        frame, no physics): every clip should then succeed with zero error."""
+        frame, no physics): every clip should then succeed with zero error.
+
+        Diagnostics only (the evaluation is neither): ``start_frames`` (one per clip) starts each
+        clip at that frame from the reference state, as training's random starts do; a result's
+        ``frames`` then counts from there. ``noise_seed`` samples the policy's exploration noise
+        (seeded) instead of taking its mean."""
         if not (speed > 0 and np.isfinite(speed)):
             raise ValueError(f"evaluation speed must be positive, got {speed}")
         env, n_clips = self.env, self.motions.num_clips
+        starts = np.zeros(n_clips, dtype=np.int64) if start_frames is None else np.asarray(start_frames)
+        if starts.shape != (n_clips,) or starts.dtype.kind not in "iu":
+            raise ValueError(f"start_frames needs one integer frame per clip ({n_clips}), got {start_frames}")
+        last = np.floor(np.asarray(self.motions.durations) / (env.dt * speed) + 1e-4).astype(np.int64)
+        if (starts < 0).any() or (starts >= last).any():
+            bad = [self.motions.clips[i].name for i in np.flatnonzero((starts < 0) | (starts >= last))]
+            raise ValueError(f"start_frames must lie in [0, the clip's last frame) at {speed:g}x; not so for {bad}")
+        generator = None
+        if noise_seed is not None:
+            generator = torch.Generator(device=env.torch_device).manual_seed(noise_seed)
         if policy is not None and env.observation_shapes != policy.obs_shapes:
             raise ObservationMismatch(f"the policy expects observations {policy.obs_shapes}, the env produces "
                                       f"{env.observation_shapes}")  # fmt: skip
@@ -102,7 +119,8 @@ class ClipEvaluator:
         bar = progress_bar(total=n_clips, desc=f"evaluating at {speed:g}x", unit="clip", disable=not progress)
         try:
             for chunk in chunks:
-                results += _run_chunk(env, policy, self.motions, chunk, speed, record or set())
+                results += _run_chunk(env, policy, self.motions, chunk, speed, record or set(), starts[chunk],
+                                      generator)  # fmt: skip
                 bar.update(len(chunk))
         finally:
             bar.close()
@@ -124,14 +142,17 @@ def evaluate_clips(policy: ActorCritic | None, motions: MotionLibrary, device: s
 
 @torch.no_grad()
 def _run_chunk(env: TrackingEnv, policy: ActorCritic | None, motions: MotionLibrary, chunk: list[int], speed: float,
-               record: set[str]) -> list[ClipResult]:  # fmt: skip
+               record: set[str], start_frames: np.ndarray, generator: torch.Generator | None) -> list[ClipResult]:  # fmt: skip
     n = env.num_envs
     dev = env.torch_device
-    clips = torch.tensor(chunk + [chunk[0]] * (n - len(chunk)), device=dev)  # pad with a repeated clip
+    pad = n - len(chunk)
+    clips = torch.tensor(chunk + [chunk[0]] * pad, device=dev)  # pad with a repeated clip
+    starts = torch.as_tensor(np.concatenate([start_frames, np.repeat(start_frames[:1], pad)]), device=dev)
     durations = torch.as_tensor(motions.durations, device=dev)[clips]
-    steps = torch.floor(durations / (env.dt * speed) + 1e-4).long()  # frames after the first
+    steps = torch.floor(durations / (env.dt * speed) + 1e-4).long() - starts  # frames after the first
     total = int(steps.max())
-    obs = env.reset(clips=clips, times=torch.zeros(n, device=dev), speeds=torch.full((n,), speed, device=dev))
+    times = starts.float() * (env.dt * speed)
+    obs = env.reset(clips=clips, times=times, speeds=torch.full((n,), speed, device=dev))
     experts = policy.cfg.moe.num_experts + 1 if policy is not None and policy.is_moe else 0
     acc = {k: torch.zeros(n, device=dev) for k in ("g", "l", "vel", "acc", "max", "n_vel", "n_acc")}
     fell = torch.zeros(n, dtype=torch.bool, device=dev)
@@ -149,7 +170,7 @@ def _run_chunk(env: TrackingEnv, policy: ActorCritic | None, motions: MotionLibr
             obs, _, _, _, info = env.step_reference()
             aux = {}
         else:
-            actions, _, _, aux = policy.act(obs, deterministic=True)
+            actions, _, _, aux = policy.act(obs, deterministic=generator is None, generator=generator)
             obs, _, _, _, info = env.step(actions)
         live = (steps >= t).float()
         sim, ref = env.art.body_pos.clone(), env.now.torch["pos"][:, 0].clone()

@@ -1,0 +1,94 @@
+"""Where and why a tracker fails its clips: two diagnostics of one checkpoint, JSON lines.
+
+    python benchmarks/diagnose_failures.py --checkpoint checkpoints/base_fast.pt \\
+        --motions embedded ../shared/data/asap_smpl --leads 5 15 30 60 --log-stds -2.0 -2.5 -3.0
+
+1. Restarts before the failure. Every clip is played from its first frame, as the evaluation
+   does. Each failed clip is then started again from the reference state ``lead`` frames before
+   the frame where it failed, as training's random starts begin episodes. If such restarts pass
+   the failing frame (by ``--window`` frames, or to the clip's end) where the full play did not,
+   the clip is not beyond the policy: the states its own trajectory reaches are. The pass rate
+   against ``lead`` says over how long a run of its own the policy's state drifts out of reach.
+2. Exploration noise. Every clip from its first frame with actions sampled from the policy's
+   Gaussian at each ``--log-stds`` value (``--repeats`` seeds), against the deterministic mean:
+   how much the noise that training's rollouts carry changes the states they visit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import default_device, device_name, emit  # noqa: E402
+
+from farm_warp.evaluation.rollout import ClipEvaluator  # noqa: E402
+from farm_warp.motion.sources import load_motions  # noqa: E402
+from farm_warp.training.checkpoint import checkpoint_config, load_checkpoint, policy_from_checkpoint  # noqa: E402
+from farm_warp.utils.cli import non_negative_int, positive_float, positive_int  # noqa: E402
+
+
+def _shares(results) -> dict[str, float]:
+    return {"success": float(np.mean([r.success for r in results])),
+            "survived_share": float(np.mean([r.survived_frames / max(r.frames, 1) for r in results]))}  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--checkpoint", required=True, help="a base or FARM checkpoint (a weights-only file will do)")
+    p.add_argument("--motions", nargs="+", metavar="SPEC", help="motion specs (default: the checkpoint's)")
+    p.add_argument("--speed", type=positive_float, default=1.0, help="playback speed (default 1.0)")
+    p.add_argument("--leads", type=non_negative_int, nargs="*", default=[5, 15, 30, 60],
+                   help="restart this many frames before each failure (none: skip the restarts)")
+    p.add_argument("--window", type=positive_int, default=30,
+                   help="a restart passes when it survives this many frames past the failure (or to the end)")
+    p.add_argument("--log-stds", type=float, nargs="*", default=[-2.0, -2.5, -3.0],
+                   help="exploration noise levels to sample (none: skip)")
+    p.add_argument("--repeats", type=positive_int, default=2, help="seeds per noise level")
+    p.add_argument("--device", default=None)
+    args = p.parse_args(argv)
+    device = args.device or default_device()
+    ckpt = load_checkpoint(args.checkpoint)
+    cfg = checkpoint_config(ckpt)
+    policy = policy_from_checkpoint(ckpt, device)
+    motions = load_motions(args.motions or ckpt.get("motion_specs") or None, device=device, progress=False)
+    common = {"checkpoint": args.checkpoint, "speed": args.speed, "device": device_name(device),
+              "clips": motions.num_clips}  # fmt: skip
+
+    full = ClipEvaluator(motions, device, cfg.env).run(policy, speed=args.speed)
+    failed = [i for i, r in enumerate(full) if not r.success]
+    emit({**common, "case": "from_first_frame", "failed": len(failed), **_shares(full)})
+
+    if failed and args.leads:
+        sub = motions.subset(failed)
+        evaluator = ClipEvaluator(sub, device, cfg.env)
+        fail_at = np.array([full[i].survived_frames for i in failed])
+        for lead in args.leads:
+            starts = np.maximum(fail_at - lead, 0)
+            out = evaluator.run(policy, speed=args.speed, start_frames=starts.tolist())
+            passed = [r.survived_frames >= min(fail_at[j] - starts[j] + args.window, r.frames)
+                      for j, r in enumerate(out)]  # fmt: skip
+            emit({**common, "case": "restart_before_failure", "lead_frames": lead, "window_frames": args.window,
+                  "failed": len(failed), "passed_the_failure": int(sum(passed)),
+                  "succeeded_to_the_end": int(sum(r.success for r in out)),
+                  "passed_clips": sorted(sub.clips[j].name for j, ok in enumerate(passed) if ok)})  # fmt: skip
+
+    if args.log_stds:
+        evaluator = ClipEvaluator(motions, device, cfg.env)
+        configured = policy.log_std.clone()
+        for log_std in args.log_stds:
+            policy.log_std.fill_(log_std)
+            runs = [_shares(evaluator.run(policy, speed=args.speed, noise_seed=seed)) for seed in range(args.repeats)]
+            emit({**common, "case": "exploration_noise", "log_std": log_std, "repeats": args.repeats,
+                  "trained_log_std": float(configured[0]),
+                  "success": float(np.mean([r["success"] for r in runs])),
+                  "survived_share": float(np.mean([r["survived_share"] for r in runs]))})  # fmt: skip
+        policy.log_std.copy_(configured)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
