@@ -142,7 +142,8 @@ def evaluate_clips(policy: ActorCritic | None, motions: MotionLibrary, device: s
 
 @torch.no_grad()
 def _run_chunk(env: TrackingEnv, policy: ActorCritic | None, motions: MotionLibrary, chunk: list[int], speed: float,
-               record: set[str], start_frames: np.ndarray, generator: torch.Generator | None) -> list[ClipResult]:  # fmt: skip
+               record: set[str], start_frames: np.ndarray,
+               generator: torch.Generator | None) -> list[ClipResult]:  # fmt: skip
     n = env.num_envs
     dev = env.torch_device
     pad = n - len(chunk)
