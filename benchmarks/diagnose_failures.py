@@ -58,17 +58,18 @@ def main(argv: list[str] | None = None) -> int:
     common = {"checkpoint": args.checkpoint, "speed": args.speed, "device": device_name(device),
               "clips": motions.num_clips}  # fmt: skip
 
-    full = ClipEvaluator(motions, device, cfg.env).run(policy, speed=args.speed)
+    evaluator = ClipEvaluator(motions, device, cfg.env)
+    full = evaluator.run(policy, speed=args.speed)
     failed = [i for i, r in enumerate(full) if not r.success]
     emit({**common, "case": "from_first_frame", "failed": len(failed), **_shares(full)})
 
     if failed and args.leads:
         sub = motions.subset(failed)
-        evaluator = ClipEvaluator(sub, device, cfg.env)
+        restarts = ClipEvaluator(sub, device, cfg.env)
         fail_at = np.array([full[i].survived_frames for i in failed])
         for lead in args.leads:
             starts = np.maximum(fail_at - lead, 0)
-            out = evaluator.run(policy, speed=args.speed, start_frames=starts.tolist())
+            out = restarts.run(policy, speed=args.speed, start_frames=starts.tolist())
             passed = [r.survived_frames >= min(fail_at[j] - starts[j] + args.window, r.frames)
                       for j, r in enumerate(out)]  # fmt: skip
             emit({**common, "case": "restart_before_failure", "lead_frames": lead, "window_frames": args.window,
@@ -77,7 +78,6 @@ def main(argv: list[str] | None = None) -> int:
                   "passed_clips": sorted(sub.clips[j].name for j, ok in enumerate(passed) if ok)})  # fmt: skip
 
     if args.log_stds:
-        evaluator = ClipEvaluator(motions, device, cfg.env)
         configured = policy.log_std.clone()
         for log_std in args.log_stds:
             policy.log_std.fill_(log_std)

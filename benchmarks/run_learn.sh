@@ -10,7 +10,7 @@
 # that checkpoint's policy (its training minutes count toward the budget). AVERAGE=DECAY
 # evaluates and saves a moving average of the weights (--set weight_average_decay=DECAY).
 # SET="KEY=VALUE ..." passes more config overrides (--set KEY=VALUE each), e.g.
-# SET=policy.log_std=-2.6 for less exploration noise than the preset's.
+# SET=policy.log_std=-2.5 for less exploration noise than the preset's.
 # A run continues from runs/learn_<case> when it holds a checkpoint (same machine), else from
 # the parts of one a previous call brought back and the next one carried in
 # ($CARRY/<case>_latest.pt.part*, with $CARRY/<case>_progress.csv); else it starts fresh.

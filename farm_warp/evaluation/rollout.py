@@ -100,7 +100,7 @@ class ClipEvaluator:
         starts = np.zeros(n_clips, dtype=np.int64) if start_frames is None else np.asarray(start_frames)
         if starts.shape != (n_clips,) or starts.dtype.kind not in "iu":
             raise ValueError(f"start_frames needs one integer frame per clip ({n_clips}), got {start_frames}")
-        last = np.floor(np.asarray(self.motions.durations) / (env.dt * speed) + 1e-4).astype(np.int64)
+        last = np.floor(np.asarray(self.motions.durations) / (env.dt * speed) + 1e-4).astype(np.int64)  # at speed
         if (starts < 0).any() or (starts >= last).any():
             bad = [self.motions.clips[i].name for i in np.flatnonzero((starts < 0) | (starts >= last))]
             raise ValueError(f"start_frames must lie in [0, the clip's last frame) at {speed:g}x; not so for {bad}")
@@ -119,7 +119,7 @@ class ClipEvaluator:
         bar = progress_bar(total=n_clips, desc=f"evaluating at {speed:g}x", unit="clip", disable=not progress)
         try:
             for chunk in chunks:
-                results += _run_chunk(env, policy, self.motions, chunk, speed, record or set(), starts[chunk],
+                results += _run_chunk(env, policy, self.motions, chunk, speed, record or set(), starts, last - starts,
                                       generator)  # fmt: skip
                 bar.update(len(chunk))
         finally:
@@ -142,17 +142,16 @@ def evaluate_clips(policy: ActorCritic | None, motions: MotionLibrary, device: s
 
 @torch.no_grad()
 def _run_chunk(env: TrackingEnv, policy: ActorCritic | None, motions: MotionLibrary, chunk: list[int], speed: float,
-               record: set[str], start_frames: np.ndarray,
+               record: set[str], start_frames: np.ndarray, frames_left: np.ndarray,
                generator: torch.Generator | None) -> list[ClipResult]:  # fmt: skip
+    """``start_frames`` and ``frames_left`` (frames after the first played) are per clip of ``motions``."""
     n = env.num_envs
     dev = env.torch_device
-    pad = n - len(chunk)
-    clips = torch.tensor(chunk + [chunk[0]] * pad, device=dev)  # pad with a repeated clip
-    starts = torch.as_tensor(np.concatenate([start_frames, np.repeat(start_frames[:1], pad)]), device=dev)
-    durations = torch.as_tensor(motions.durations, device=dev)[clips]
-    steps = torch.floor(durations / (env.dt * speed) + 1e-4).long() - starts  # frames after the first
+    played = chunk + [chunk[0]] * (n - len(chunk))  # pad with a repeated clip
+    clips = torch.tensor(played, device=dev)
+    steps = torch.as_tensor(frames_left[played], device=dev)
     total = int(steps.max())
-    times = starts.float() * (env.dt * speed)
+    times = torch.as_tensor(start_frames[played], device=dev).float() * (env.dt * speed)
     obs = env.reset(clips=clips, times=times, speeds=torch.full((n,), speed, device=dev))
     experts = policy.cfg.moe.num_experts + 1 if policy is not None and policy.is_moe else 0
     acc = {k: torch.zeros(n, device=dev) for k in ("g", "l", "vel", "acc", "max", "n_vel", "n_acc")}
