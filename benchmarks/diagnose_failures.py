@@ -28,12 +28,13 @@ from common import default_device, device_name, emit  # noqa: E402
 from farm_warp.evaluation.rollout import ClipEvaluator  # noqa: E402
 from farm_warp.motion.sources import load_motions  # noqa: E402
 from farm_warp.training.checkpoint import checkpoint_config, load_checkpoint, policy_from_checkpoint  # noqa: E402
+from farm_warp.training.monitor import summary_values  # noqa: E402
 from farm_warp.utils.cli import non_negative_int, positive_float, positive_int  # noqa: E402
 
 
 def _shares(results) -> dict[str, float]:
-    return {"success": float(np.mean([r.success for r in results])),
-            "survived_share": float(np.mean([r.survived_frames / max(r.frames, 1) for r in results]))}  # fmt: skip
+    values = summary_values(results)
+    return {"success": values["eval/success"], "survived_share": values["eval/survived_frames"]}
 
 
 def main(argv: list[str] | None = None) -> int:

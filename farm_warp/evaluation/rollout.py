@@ -48,6 +48,11 @@ class ClipResult:
     expert_share: list[float] | None = None  # fraction of frames with 0, 1, ..., E active experts
     trace: dict[str, np.ndarray] = field(default_factory=dict)  # per-frame series of recorded clips
 
+    @property
+    def survived_share(self) -> float:
+        """The share of the clip's frames played before it failed (1 on success)."""
+        return self.survived_frames / max(self.frames, 1)
+
 
 # Contact buffers of the evaluation env. Training terminates a fall within steps; evaluation plays
 # a failed clip to its end, and a humanoid crumpled on the ground touches itself and the ground

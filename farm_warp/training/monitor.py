@@ -34,7 +34,7 @@ class TrainingMonitor:
         """Sampling weights after the last pass: failing clips (and long unsolved tails) more often."""
         if not self.results:
             return self.library_weights.copy()
-        survived = np.array([r.survived_frames / max(r.frames, 1) for r in self.results])
+        survived = np.array([r.survived_share for r in self.results])
         return self.library_weights * (self.cfg.min_weight + (1.0 - np.clip(survived, 0.0, 1.0)))
 
 
@@ -44,7 +44,7 @@ def summary_values(results: list[ClipResult]) -> dict[str, float]:
     values = {
         "eval/success": len(ok) / max(len(results), 1),
         "eval/clips_failed": float(len(results) - len(ok)),
-        "eval/survived_frames": float(np.mean([r.survived_frames / max(r.frames, 1) for r in results])),
+        "eval/survived_frames": float(np.mean([r.survived_share for r in results])),
         "eval/mpjpe_g_all_mm": float(np.mean([r.mpjpe_g for r in results])),
         "eval/mpjpe_l_all_mm": float(np.mean([r.mpjpe_l for r in results])),
     }
