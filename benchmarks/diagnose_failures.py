@@ -34,7 +34,7 @@ from farm_warp.utils.cli import non_negative_int, positive_float, positive_int  
 
 def _shares(results) -> dict[str, float]:
     values = summary_values(results)
-    return {"success": values["eval/success"], "survived_share": values["eval/survived_frames"]}
+    return {"success": values["eval/success"], "survived_share": values["eval/survived_share"]}
 
 
 def main(argv: list[str] | None = None) -> int:

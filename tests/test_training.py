@@ -35,7 +35,7 @@ def test_training_makes_the_evaluation_survive_longer(embedded_library, tmp_path
     trainer.train()
     rows = [r for r in csv.DictReader(open(tmp_path / "progress.csv")) if r["eval/success"]]
     assert [r["iteration"] for r in rows] == ["0", "10", "20", "30", "40"]
-    survived = [float(r["eval/survived_frames"]) for r in rows]
+    survived = [float(r["eval/survived_share"]) for r in rows]
     error = [float(r["eval/mpjpe_g_all_mm"]) for r in rows]
     assert max(survived[1:]) > survived[0] + 0.2, f"survived share {survived}: no learning"
     assert min(error[1:]) < error[0] - 100, f"MPJPE_g (mm) {error}: no learning"

@@ -44,7 +44,7 @@ def summary_values(results: list[ClipResult]) -> dict[str, float]:
     values = {
         "eval/success": len(ok) / max(len(results), 1),
         "eval/clips_failed": float(len(results) - len(ok)),
-        "eval/survived_frames": float(np.mean([r.survived_share for r in results])),
+        "eval/survived_share": float(np.mean([r.survived_share for r in results])),
         "eval/mpjpe_g_all_mm": float(np.mean([r.mpjpe_g for r in results])),
         "eval/mpjpe_l_all_mm": float(np.mean([r.mpjpe_l for r in results])),
     }

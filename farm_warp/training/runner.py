@@ -142,7 +142,7 @@ class Trainer:
         if self.last_eval:  # the deterministic pass is the headline; rollout episodes are length-biased
             post["eval success"] = f"{self.last_eval['eval/success']:.2f}"
             post["eval MPJPE_g"] = f"{self.last_eval['eval/mpjpe_g_all_mm']:.0f}mm"
-            post["eval survived"] = f"{self.last_eval['eval/survived_frames']:.2f}"
+            post["eval survived"] = f"{self.last_eval['eval/survived_share']:.2f}"
         else:
             post["ep_len"] = f"{values['episode/length']:.1f}"
         return post
