@@ -351,6 +351,8 @@ class Trainer:
         self.env_steps = int(ckpt["env_steps"])
         self.train_seconds = float(ckpt.get("train_seconds", 0.0))
         self.last_eval = dict(ckpt.get("eval") or {})
+        if "eval/survived_frames" in self.last_eval:  # saved before the key said it holds a share
+            self.last_eval["eval/survived_share"] = self.last_eval.pop("eval/survived_frames")
         self.best_score = tuple(ckpt["best_score"]) if ckpt.get("best_score") is not None else None
         if "clip_weights" in ckpt:
             self.clip_weights = ckpt["clip_weights"].double().numpy()
