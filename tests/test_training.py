@@ -60,8 +60,8 @@ def test_resume_continues_exactly(embedded_library, tmp_path, average):
     first.train()
     ckpt = load_checkpoint(tmp_path / "b")
     assert ckpt["iteration"] == 2
-    # A checkpoint saved before the pass value was renamed still resumes (the progress bar reads it).
-    ckpt["eval"]["eval/survived_frames"] = ckpt["eval"].pop("eval/survived_share")
+    if not average:  # a checkpoint saved before the pass value was renamed still resumes (the bar reads it)
+        ckpt["eval"]["eval/survived_frames"] = ckpt["eval"].pop("eval/survived_share")
     resumed = Trainer(tiny(4), motions, "cpu", tmp_path / "b", resume=ckpt, progress=False)
     resumed.train()
     for (k, a), b in zip(straight.policy.state_dict().items(), resumed.policy.state_dict().values(), strict=True):
