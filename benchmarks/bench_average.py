@@ -24,7 +24,7 @@ from common import default_device, device_name, emit  # noqa: E402
 from farm_warp.evaluation.rollout import ClipEvaluator  # noqa: E402
 from farm_warp.motion.sources import load_motions  # noqa: E402
 from farm_warp.training.checkpoint import checkpoint_config, load_checkpoint  # noqa: E402
-from farm_warp.training.config import PRESETS, make_config, set_num_envs  # noqa: E402
+from farm_warp.training.config import PRESETS, make_config, set_num_envs, set_seed  # noqa: E402
 from farm_warp.training.monitor import summary_values  # noqa: E402
 from farm_warp.training.runner import Trainer  # noqa: E402
 from farm_warp.training.weight_average import WeightAverage  # noqa: E402
@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     init = load_checkpoint(args.init_from) if args.init_from else None
     if init is not None:
         cfg = checkpoint_config(init)
-        cfg.seed = cfg.env.seed = args.seed
+        set_seed(cfg, args.seed)
     else:
         cfg = make_config("base", args.preset, num_envs=args.num_envs or (32 if args.preset == "small" else None),
                           seed=args.seed)  # fmt: skip

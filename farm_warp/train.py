@@ -43,7 +43,7 @@ VARIANTS = MoEVariant.__args__  # type: ignore[attr-defined]
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m farm_warp.train", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
-    p.add_argument("--stage", choices=("base", "mine", "farm"), default="base", help="pipeline stage (default: base)")
+    p.add_argument("--stage", choices=("base", "mine", "farm"), help="pipeline stage (default: base)")
     p.add_argument("--motions", nargs="+", metavar="SPEC",
                    help="motion library .npz, folder/file of AMASS .npz, or 'embedded' (default: embedded)")
     p.add_argument("--clips", nargs="+", metavar="CLIP",
@@ -73,12 +73,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--init-from", metavar="CKPT",
                    help="start a new run from a checkpoint's policy (e.g. checkpoints/base_fast.pt) with fresh "
                         "optimisers and episodes, in its config; its iteration, env-step and minute counts go on")  # fmt: skip
-    p.add_argument("--seed", type=non_negative_int, default=0)
+    p.add_argument("--seed", type=non_negative_int,
+                   help="seeds the initial networks, the action noise, the episodes and the terrain (default: 0; "
+                        "--init-from: the checkpoint's unless given; --resume keeps the run's)")  # fmt: skip
     p.add_argument("--base-checkpoint", metavar="CKPT", help="base policy for --stage mine and farm")
-    p.add_argument("--variant", choices=VARIANTS, default="res_moe", help="FARM variant / ablation (default: res_moe)")
+    p.add_argument("--variant", choices=VARIANTS, help="FARM variant / ablation (default: res_moe)")
     p.add_argument("--speed", type=positive_float, default=1.25, help="playback speed for --stage mine (default: 1.25)")
     p.add_argument("--terrain", choices=("flat", "rough"), help="training ground (default: the preset's)")
-    p.add_argument("--bf16", action="store_true", help="bf16 autocast for the networks (CUDA)")
+    p.add_argument("--bf16", action="store_true", default=None, help="bf16 autocast for the networks (CUDA)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     return p
 
@@ -111,16 +113,17 @@ def run(args, dist, device: str | None) -> int:
     from farm_warp.articulation.humanoid import resolve_device
     from farm_warp.motion.sources import load_motions
     from farm_warp.training.checkpoint import checkpoint_config, load_checkpoint
-    from farm_warp.training.config import make_config, set_num_envs
+    from farm_warp.training.config import make_config, set_num_envs, set_seed
     from farm_warp.utils.configs import apply_overrides
 
     device = str(resolve_device(device))
-    out = Path(args.out or f"runs/{args.stage}-{time.strftime('%Y%m%d-%H%M%S')}")
+    stage = args.stage or "base"
+    out = Path(args.out or f"runs/{stage}-{time.strftime('%Y%m%d-%H%M%S')}")
     if dist.enabled and args.out is None and args.resume is None:
         raise ValueError("with torchrun, give --out (every rank must agree on the run directory)")
     progress = not args.quiet and dist.is_main
 
-    if args.stage == "mine":
+    if stage == "mine":
         if dist.enabled:
             raise ValueError("--stage mine runs in one process: start it without torchrun")
         from farm_warp.training.mining import mine
@@ -145,6 +148,12 @@ def run(args, dist, device: str | None) -> int:
     source = resume or init  # a run continued exactly, or a new run in a checkpoint's config
     if source is not None:
         cfg = checkpoint_config(source)
+        refuse_ignored_config_flags(args, cfg, source.get("path", "checkpoint"), exact=resume is not None)
+        if init is not None:  # a new run: its own noise and episodes, and the precision asked for
+            if args.seed is not None:
+                set_seed(cfg, args.seed)
+            if args.bf16:
+                cfg.ppo.bf16 = True
         if args.iterations:
             cfg.iterations = args.iterations
         if init is not None and args.num_envs:  # new episodes anyway: any count, same minibatch size
@@ -154,7 +163,7 @@ def run(args, dist, device: str | None) -> int:
         specs = args.motions or source.get("motion_specs") or None
     else:
         base_cfg = None
-        if args.stage == "farm":
+        if stage == "farm":
             if not args.base_checkpoint:
                 raise ValueError("--stage farm needs --base-checkpoint (a checkpoint of --stage base)")
             base = load_checkpoint(args.base_checkpoint)
@@ -162,8 +171,8 @@ def run(args, dist, device: str | None) -> int:
         # FARM continues its base: the base's preset (env and recipe) unless --preset says otherwise
         default = base_cfg.preset if base_cfg is not None and base_cfg.preset in PRESETS else None
         preset = args.preset or default or ("fast" if device.startswith("cuda") else "small")
-        cfg = make_config(args.stage, preset, num_envs=args.num_envs, iterations=args.iterations, seed=args.seed,
-                          variant=args.variant, bf16=args.bf16, terrain=args.terrain)  # fmt: skip
+        cfg = make_config(stage, preset, num_envs=args.num_envs, iterations=args.iterations, seed=args.seed or 0,
+                          variant=args.variant or "res_moe", bf16=bool(args.bf16), terrain=args.terrain)  # fmt: skip
         if base_cfg is not None:  # the experts copy the base's transformer: its sizes, whatever the preset
             cfg.policy = dataclasses.replace(base_cfg.policy, moe=cfg.policy.moe)
         specs = args.motions or (base or {}).get("motion_specs") or None
@@ -203,6 +212,25 @@ def run(args, dist, device: str | None) -> int:
         print(f"done ({why}): {headline}; checkpoints in {out / 'checkpoints'} (latest.pt, best.pt)")
         print(next_commands(cfg.stage, out, specs, trainer.base_checkpoint_path, trainer.stop_reason))
     return 0
+
+
+def refuse_ignored_config_flags(args, cfg, where: str, exact: bool) -> None:
+    """A run from a checkpoint takes its config from it: a flag that would choose another stage,
+    preset, variant or terrain (or, for --resume, another seed or precision) is an error, not
+    silently dropped."""
+    taken = {"stage": cfg.stage, "preset": cfg.preset, "variant": cfg.policy.moe.variant,
+             "terrain": cfg.env.terrain.kind, "seed": cfg.seed, "bf16": cfg.ppo.bf16}  # fmt: skip
+    applied = () if exact else ("seed", "bf16")  # --init-from starts new episodes: these still apply
+    for name, value in taken.items():
+        given = getattr(args, name)
+        if given is None or given == value or name in applied:
+            continue
+        how = ("--resume continues it exactly in its own config" if exact else
+               "--init-from starts a new run in its config (--seed and --bf16 still apply)")  # fmt: skip
+        flag = "--bf16" if name == "bf16" else f"--{name} {given}"
+        hint = ("FARM starts from a base with --stage farm --base-checkpoint" if name == "stage" else
+                "change one setting with --set KEY=VALUE")  # fmt: skip
+        raise ValueError(f"{where}: {how}, whose {name} is {value}: {flag} would not take effect ({hint})")
 
 
 def next_commands(stage: str, out: Path, specs: list[str] | None, base: str | None, stop_reason: str | None) -> str:

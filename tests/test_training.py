@@ -8,7 +8,8 @@ import torch
 
 from farm_warp import train as train_cli
 from farm_warp.policy.actor_critic import ActorCritic
-from farm_warp.training.checkpoint import CheckpointError, load_checkpoint, policy_from_checkpoint, weights_only
+from farm_warp.training.checkpoint import (CheckpointError, checkpoint_config, load_checkpoint,
+                                           policy_from_checkpoint, weights_only)
 from farm_warp.training.config import make_config
 from farm_warp.training.runner import Trainer
 from farm_warp.training.weight_average import WeightAverage
@@ -311,7 +312,7 @@ def test_mining_lists_exactly_the_clips_a_policy_fails(embedded_library, tmp_pat
     assert all(margins[n] > 0.6 for n in collapse) and all(margins[n] < 0.3 for n in set(names) - collapse), margins
 
 
-def test_init_from_a_weights_file_starts_a_new_run_where_the_policy_left_off(tmp_path):
+def test_init_from_a_weights_file_starts_a_new_run_where_the_policy_left_off(tmp_path, capsys):
     from farm_warp import export as export_cli
 
     first, second = tmp_path / "first", tmp_path / "second"
@@ -329,3 +330,17 @@ def test_init_from_a_weights_file_starts_a_new_run_where_the_policy_left_off(tmp
     rows = list(csv.DictReader(open(second / "progress.csv")))
     assert [r["iteration"] for r in rows] == ["3"]
     assert train_cli.main(["--init-from", str(tmp_path / "w.pt"), "--resume", str(first), "--quiet"]) == 2
+    # --seed reaches the new run (its noise and episodes), where it used to keep the checkpoint's
+    reseeded = tmp_path / "reseeded"
+    assert train_cli.main(["--init-from", str(tmp_path / "w.pt"), "--iterations", "3", "--out", str(reseeded),
+                           "--set", "policy.log_std=-3.0", "--seed", "1", *common]) == 0  # fmt: skip
+    other = load_checkpoint(reseeded)
+    assert (checkpoint_config(ckpt).seed, checkpoint_config(other).seed) == (0, 1)
+    assert checkpoint_config(other).env.seed == 1
+    assert any(not torch.equal(ckpt["policy"][k], other["policy"][k]) for k in ckpt["policy"])
+    # a flag the checkpoint's config would override is refused by name
+    capsys.readouterr()
+    assert train_cli.main(["--init-from", str(tmp_path / "w.pt"), "--preset", "paper", "--quiet"]) == 2
+    assert "--preset paper would not take effect" in capsys.readouterr().err
+    assert train_cli.main(["--resume", str(first), "--seed", "1", "--quiet"]) == 2
+    assert "--seed 1 would not take effect" in capsys.readouterr().err

@@ -103,20 +103,26 @@ def make_config(stage: Stage, preset: str, *, num_envs: int | None = None, itera
         raise ValueError(f"unknown preset {preset!r}; choose from {', '.join(PRESETS)}")
     build = {"paper": _paper, "fast": _fast, "small": _small}[preset]
     cfg = build(stage, num_envs)
-    cfg.preset, cfg.seed = preset, seed
+    cfg.preset = preset
     cfg.policy.moe = dataclasses.replace(cfg.policy.moe, variant=variant)
     cfg.ppo.bf16 = bf16
-    cfg.env.seed = seed
     # The base policy learns low-dynamic playback (v = 1); FARM accelerates v ~ U[1, 1.5].
     cfg.env.speed_min, cfg.env.speed_max = (1.0, 1.0) if stage == "base" else (1.0, 1.5)
     kind = terrain or cfg.env.terrain.kind
-    cfg.env.terrain = TerrainConfig(kind=kind, seed=seed)
+    cfg.env.terrain = TerrainConfig(kind=kind)
+    set_seed(cfg, seed)
     if preset == "paper":  # ProtoMotions: 0.25 m on flat ground, 0.5 m on terrain
         cfg.env.termination_distance = 0.5 if kind == "rough" else 0.25
     if iterations is not None:
         cfg.iterations = iterations
     cfg.validate()
     return cfg
+
+
+def set_seed(cfg: TrainConfig, seed: int) -> None:
+    """One seed for the initial networks, the action noise, the episodes and the terrain."""
+    cfg.seed = cfg.env.seed = seed
+    cfg.env.terrain = dataclasses.replace(cfg.env.terrain, seed=seed)
 
 
 def set_num_envs(cfg: TrainConfig, num_envs: int) -> None:
