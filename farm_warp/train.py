@@ -78,7 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "--init-from: the checkpoint's unless given; --resume keeps the run's)")  # fmt: skip
     p.add_argument("--base-checkpoint", metavar="CKPT", help="base policy for --stage mine and farm")
     p.add_argument("--variant", choices=VARIANTS, help="FARM variant / ablation (default: res_moe)")
-    p.add_argument("--speed", type=positive_float, default=1.25, help="playback speed for --stage mine (default: 1.25)")
+    p.add_argument("--speed", type=positive_float, help="playback speed for --stage mine (default: 1.25)")
     p.add_argument("--terrain", choices=("flat", "rough"), help="training ground (default: the preset's)")
     p.add_argument("--bf16", action="store_true", default=None, help="bf16 autocast for the networks (CUDA)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -133,11 +133,15 @@ def run(args, dist, device: str | None) -> int:
         ckpt = load_checkpoint(args.base_checkpoint)
         motions = load_motions(args.motions or ckpt.get("motion_specs") or None, device=device, progress=progress)
         path = out / "mined_clips.json"
-        report = mine(ckpt, motions, device, path, speed=args.speed, progress=progress)
-        print(f"{len(report['clips'])} of {motions.num_clips} clips fail at {args.speed:g}x "
+        speed = args.speed or 1.25
+        report = mine(ckpt, motions, device, path, speed=speed, progress=progress)
+        print(f"{len(report['clips'])} of {motions.num_clips} clips fail at {speed:g}x "
               f"(global MPJPE > {report['threshold_m']} m): wrote {path}")  # fmt: skip
         return 0
 
+    if args.speed is not None:  # training plays clips at env.speed_min..speed_max
+        raise ValueError("--speed is the playback speed of --stage mine; training speeds are set with "
+                         "--set env.speed_min=... --set env.speed_max=...")  # fmt: skip
     from farm_warp.training.runner import Trainer
 
     resume = load_checkpoint(args.resume) if args.resume else None
@@ -176,6 +180,9 @@ def run(args, dist, device: str | None) -> int:
         if base_cfg is not None:  # the experts copy the base's transformer: its sizes, whatever the preset
             cfg.policy = dataclasses.replace(base_cfg.policy, moe=cfg.policy.moe)
         specs = args.motions or (base or {}).get("motion_specs") or None
+    if args.base_checkpoint and cfg.stage == "base":
+        raise ValueError("--base-checkpoint is the base policy of --stage mine and farm; a base run starts "
+                         "from a policy with --init-from")  # fmt: skip
     apply_overrides(cfg, args.overrides)
     if args.eval_every is not None:
         cfg.evaluation.every = args.eval_every
