@@ -38,12 +38,17 @@ from farm_warp.utils.cli import fraction, non_negative_int, positive_float, posi
 from farm_warp.utils.progress import announce_build
 
 VARIANTS = MoEVariant.__args__  # type: ignore[attr-defined]
+# Flags that choose a run's config. The parser leaves them None, so that a flag given can be told
+# from one left out: a run from a checkpoint refuses what its config would override. DEFAULTS
+# fills in the rest after parsing.
+CONFIG_FLAGS = ("stage", "preset", "variant", "terrain", "seed", "bf16", "speed")
+DEFAULTS = {"stage": "base", "seed": 0, "variant": "res_moe", "speed": 1.25, "bf16": False}
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m farm_warp.train", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
-    p.add_argument("--stage", choices=("base", "mine", "farm"), help="pipeline stage (default: base)")
+    p.add_argument("--stage", choices=("base", "mine", "farm"), help=f"pipeline stage (default: {DEFAULTS['stage']})")
     p.add_argument("--motions", nargs="+", metavar="SPEC",
                    help="motion library .npz, folder/file of AMASS .npz, or 'embedded' (default: embedded)")
     p.add_argument("--clips", nargs="+", metavar="CLIP",
@@ -74,19 +79,31 @@ def build_parser() -> argparse.ArgumentParser:
                    help="start a new run from a checkpoint's policy (e.g. checkpoints/base_fast.pt) with fresh "
                         "optimisers and episodes, in its config; its iteration, env-step and minute counts go on")  # fmt: skip
     p.add_argument("--seed", type=non_negative_int,
-                   help="seeds the initial networks, the action noise, the episodes and the terrain (default: 0; "
-                        "--init-from: the checkpoint's unless given; --resume keeps the run's)")  # fmt: skip
+                   help=f"seeds the initial networks, the action noise, the episodes and the terrain "
+                        f"(default: {DEFAULTS['seed']}; --init-from: the checkpoint's unless given; --resume "
+                        "keeps the run's)")  # fmt: skip
     p.add_argument("--base-checkpoint", metavar="CKPT", help="base policy for --stage mine and farm")
-    p.add_argument("--variant", choices=VARIANTS, help="FARM variant / ablation (default: res_moe)")
-    p.add_argument("--speed", type=positive_float, help="playback speed for --stage mine (default: 1.25)")
+    p.add_argument("--variant", choices=VARIANTS, help=f"FARM variant / ablation (default: {DEFAULTS['variant']})")
+    p.add_argument("--speed", type=positive_float,
+                   help=f"playback speed for --stage mine (default: {DEFAULTS['speed']})")
     p.add_argument("--terrain", choices=("flat", "rough"), help="training ground (default: the preset's)")
-    p.add_argument("--bf16", action="store_true", default=None, help="bf16 autocast for the networks (CUDA)")
+    p.add_argument("--bf16", action="store_const", const=True, help="bf16 autocast for the networks (CUDA)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The command line, with ``given_flags``: the config flags it names (before the defaults)."""
     args = build_parser().parse_args(argv)
+    args.given_flags = {name for name in CONFIG_FLAGS if getattr(args, name) is not None}
+    for name, value in DEFAULTS.items():
+        if getattr(args, name) is None:
+            setattr(args, name, value)
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
     from farm_warp import quiet_warp
     from farm_warp.utils.distributed import init_from_env, shutdown
 
@@ -117,13 +134,12 @@ def run(args, dist, device: str | None) -> int:
     from farm_warp.utils.configs import apply_overrides
 
     device = str(resolve_device(device))
-    stage = args.stage or "base"
-    out = Path(args.out or f"runs/{stage}-{time.strftime('%Y%m%d-%H%M%S')}")
+    out = Path(args.out or f"runs/{args.stage}-{time.strftime('%Y%m%d-%H%M%S')}")
     if dist.enabled and args.out is None and args.resume is None:
         raise ValueError("with torchrun, give --out (every rank must agree on the run directory)")
     progress = not args.quiet and dist.is_main
 
-    if stage == "mine":
+    if args.stage == "mine":
         if dist.enabled:
             raise ValueError("--stage mine runs in one process: start it without torchrun")
         from farm_warp.training.mining import mine
@@ -133,13 +149,12 @@ def run(args, dist, device: str | None) -> int:
         ckpt = load_checkpoint(args.base_checkpoint)
         motions = load_motions(args.motions or ckpt.get("motion_specs") or None, device=device, progress=progress)
         path = out / "mined_clips.json"
-        speed = args.speed or 1.25
-        report = mine(ckpt, motions, device, path, speed=speed, progress=progress)
-        print(f"{len(report['clips'])} of {motions.num_clips} clips fail at {speed:g}x "
+        report = mine(ckpt, motions, device, path, speed=args.speed, progress=progress)
+        print(f"{len(report['clips'])} of {motions.num_clips} clips fail at {args.speed:g}x "
               f"(global MPJPE > {report['threshold_m']} m): wrote {path}")  # fmt: skip
         return 0
 
-    if args.speed is not None:  # training plays clips at env.speed_min..speed_max
+    if "speed" in args.given_flags:  # training plays clips at env.speed_min..speed_max
         raise ValueError("--speed is the playback speed of --stage mine; training speeds are set with "
                          "--set env.speed_min=... --set env.speed_max=...")  # fmt: skip
     from farm_warp.training.runner import Trainer
@@ -154,7 +169,7 @@ def run(args, dist, device: str | None) -> int:
         cfg = checkpoint_config(source)
         refuse_ignored_config_flags(args, cfg, source.get("path", "checkpoint"), exact=resume is not None)
         if init is not None:  # a new run: its own noise and episodes, and the precision asked for
-            if args.seed is not None:
+            if "seed" in args.given_flags:
                 set_seed(cfg, args.seed)
             if args.bf16:
                 cfg.ppo.bf16 = True
@@ -167,7 +182,7 @@ def run(args, dist, device: str | None) -> int:
         specs = args.motions or source.get("motion_specs") or None
     else:
         base_cfg = None
-        if stage == "farm":
+        if args.stage == "farm":
             if not args.base_checkpoint:
                 raise ValueError("--stage farm needs --base-checkpoint (a checkpoint of --stage base)")
             base = load_checkpoint(args.base_checkpoint)
@@ -175,8 +190,8 @@ def run(args, dist, device: str | None) -> int:
         # FARM continues its base: the base's preset (env and recipe) unless --preset says otherwise
         default = base_cfg.preset if base_cfg is not None and base_cfg.preset in PRESETS else None
         preset = args.preset or default or ("fast" if device.startswith("cuda") else "small")
-        cfg = make_config(stage, preset, num_envs=args.num_envs, iterations=args.iterations, seed=args.seed or 0,
-                          variant=args.variant or "res_moe", bf16=bool(args.bf16), terrain=args.terrain)  # fmt: skip
+        cfg = make_config(args.stage, preset, num_envs=args.num_envs, iterations=args.iterations, seed=args.seed,
+                          variant=args.variant, bf16=args.bf16, terrain=args.terrain)  # fmt: skip
         if base_cfg is not None:  # the experts copy the base's transformer: its sizes, whatever the preset
             cfg.policy = dataclasses.replace(base_cfg.policy, moe=cfg.policy.moe)
         specs = args.motions or (base or {}).get("motion_specs") or None
@@ -230,7 +245,7 @@ def refuse_ignored_config_flags(args, cfg, where: str, exact: bool) -> None:
     applied = () if exact else ("seed", "bf16")  # --init-from starts new episodes: these still apply
     for name, value in taken.items():
         given = getattr(args, name)
-        if given is None or given == value or name in applied:
+        if name not in args.given_flags or given == value or name in applied:
             continue
         how = ("--resume continues it exactly in its own config" if exact else
                "--init-from starts a new run in its config (--seed and --bf16 still apply)")  # fmt: skip
