@@ -52,7 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--motions", nargs="+", metavar="SPEC",
                    help="motion library .npz, folder/file of AMASS .npz, or 'embedded' (default: embedded)")
     p.add_argument("--clips", nargs="+", metavar="CLIP",
-                   help="train on these clips only: names, or a JSON list such as mined_clips.json (--stage farm)")
+                   help="train (or, --stage mine, mine) on these clips only: names, or a JSON list such as "
+                        "mined_clips.json (--stage farm)")  # fmt: skip
     p.add_argument("--device", help="cpu, cuda or cuda:N (default: cuda if present, else cpu)")
     p.add_argument("--preset", choices=PRESETS,
                    help="recipe: paper (FARM/ProtoMotions values), fast (minutes on one GPU), small (fast at CPU "
@@ -146,8 +147,13 @@ def run(args, dist, device: str | None) -> int:
 
         if not args.base_checkpoint:
             raise ValueError("--stage mine needs --base-checkpoint")
+        refuse_training_flags_when_mining(args)
         ckpt = load_checkpoint(args.base_checkpoint)
         motions = load_motions(args.motions or ckpt.get("motion_specs") or None, device=device, progress=progress)
+        if args.clips:
+            from farm_warp.training.mining import clip_names
+
+            motions = motions.select(clip_names(args.clips))
         path = out / "mined_clips.json"
         report = mine(ckpt, motions, device, path, speed=args.speed, progress=progress)
         print(f"{len(report['clips'])} of {motions.num_clips} clips fail at {args.speed:g}x "
@@ -234,6 +240,22 @@ def run(args, dist, device: str | None) -> int:
         print(f"done ({why}): {headline}; checkpoints in {out / 'checkpoints'} (latest.pt, best.pt)")
         print(next_commands(cfg.stage, out, specs, trainer.base_checkpoint_path, trainer.stop_reason))
     return 0
+
+
+def refuse_training_flags_when_mining(args) -> None:
+    """--stage mine plays the base checkpoint as it was trained: a flag that shapes a training run
+    is an error, not silently dropped."""
+    given = [f"--{name}" for name in ("preset", "variant", "terrain", "seed", "bf16") if name in args.given_flags]
+    given += [flag for flag, value in (("--num-envs", args.num_envs), ("--iterations", args.iterations),
+                                       ("--eval-every", args.eval_every), ("--target-success", args.target_success),
+                                       ("--time-limit", args.time_limit), ("--stop-after", args.stop_after),
+                                       ("--resume", args.resume), ("--init-from", args.init_from))
+              if value is not None]  # fmt: skip
+    given += ["--set"] * bool(args.overrides) + ["--keep-checkpoints"] * args.keep_checkpoints
+    if given:
+        raise ValueError(f"--stage mine evaluates --base-checkpoint in its own config, one clip at a time: "
+                         f"{', '.join(given)} would not take effect (it takes --motions, --clips, --speed, "
+                         "--device and --out)")  # fmt: skip
 
 
 def refuse_ignored_config_flags(args, cfg, where: str, exact: bool) -> None:

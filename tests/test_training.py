@@ -184,6 +184,13 @@ def test_mine_then_farm_from_the_cli(embedded_library, tmp_path, capsys):
     report = json.loads((mine_dir / "mined_clips.json").read_text())
     assert report["speed"] == 1.25 and len(report["per_clip"]) == 15
     assert report["clips"], "an untrained base policy fails some clip at 1.25x"
+    some = [report["per_clip"][0]["name"], report["per_clip"][-1]["name"]]
+    assert train_cli.main(["--stage", "mine", "--base-checkpoint", str(base_dir), "--out", str(tmp_path / "some"),
+                           "--clips", *some, "--quiet"]) == 0  # fmt: skip
+    subset = json.loads((tmp_path / "some" / "mined_clips.json").read_text())["per_clip"]
+    assert [c["name"] for c in subset] == some
+    assert [c["max_mpjpe_g_m"] for c in subset] == [report["per_clip"][0]["max_mpjpe_g_m"],
+                                                   report["per_clip"][-1]["max_mpjpe_g_m"]]  # fmt: skip
     assert train_cli.main(["--stage", "farm", "--base-checkpoint", str(base_dir), "--clips",
                            str(mine_dir / "mined_clips.json"), "--num-envs", "4", "--iterations", "2",
                            "--out", str(farm_dir), "--quiet"]) == 0  # fmt: skip
@@ -215,6 +222,9 @@ def test_cli_help_and_bad_input(tmp_path, capsys):
     assert "--speed is the playback speed of --stage mine" in capsys.readouterr().err
     assert train_cli.main(["--base-checkpoint", str(tmp_path / "base.pt"), "--quiet"]) == 2
     assert "a base run starts from a policy with --init-from" in capsys.readouterr().err
+    assert train_cli.main(["--stage", "mine", "--base-checkpoint", str(tmp_path / "base.pt"), "--preset", "paper",
+                           "--num-envs", "64", "--set", "ppo.epochs=1", "--quiet"]) == 2  # fmt: skip
+    assert "--preset, --num-envs, --set would not take effect" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("argv, flag", [
