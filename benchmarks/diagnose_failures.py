@@ -12,15 +12,22 @@
 2. Exploration noise. Every clip from its first frame with actions sampled from the policy's
    Gaussian at each ``--log-stds`` value (``--repeats`` seeds), against the deterministic mean:
    how much the noise that training's rollouts carry changes the states they visit.
+3. Weight perturbation. Every clip from its first frame, deterministically, with the actor's
+   weights perturbed by Gaussian noise of ``--weight-scales`` times each tensor's mean absolute
+   weight (``--perturb-repeats`` seeds). A clip whose outcome flips under a perturbation far
+   below what one PPO step (or the float16 file) changes is a coin toss, not a result: this
+   puts an error bar on the success rate and names the clips that decide it.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import sys
 from pathlib import Path
 
 import numpy as np
+import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import default_device, device_name, emit  # noqa: E402
@@ -28,6 +35,7 @@ from common import default_device, device_name, emit  # noqa: E402
 from farm_warp.evaluation.rollout import ClipEvaluator  # noqa: E402
 from farm_warp.motion.sources import load_motions  # noqa: E402
 from farm_warp.training.checkpoint import checkpoint_config, load_checkpoint, policy_from_checkpoint  # noqa: E402
+from farm_warp.training.mining import clip_names  # noqa: E402
 from farm_warp.training.monitor import summary_values  # noqa: E402
 from farm_warp.utils.cli import non_negative_int, positive_float, positive_int  # noqa: E402
 
@@ -41,6 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--checkpoint", required=True, help="a base or FARM checkpoint (a weights-only file will do)")
     p.add_argument("--motions", nargs="+", metavar="SPEC", help="motion specs (default: the checkpoint's)")
+    p.add_argument("--clips", nargs="+", metavar="CLIP", help="only these clips (names, or a JSON clip list)")
     p.add_argument("--speed", type=positive_float, default=1.0, help="playback speed (default 1.0)")
     p.add_argument("--leads", type=non_negative_int, nargs="*", default=[5, 15, 30, 60],
                    help="restart this many frames before each failure (none: skip the restarts)")
@@ -49,6 +58,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--log-stds", type=float, nargs="*", default=[-2.0, -2.5, -3.0],
                    help="exploration noise levels to sample (none: skip)")
     p.add_argument("--repeats", type=positive_int, default=2, help="seeds per noise level")
+    p.add_argument("--weight-scales", type=positive_float, nargs="*", default=[1e-5],
+                   help="relative sizes of the weight perturbations (none: skip)")
+    p.add_argument("--perturb-repeats", type=positive_int, default=8, help="seeds per weight scale")
     p.add_argument("--device", default=None)
     args = p.parse_args(argv)
     device = args.device or default_device()
@@ -56,6 +68,8 @@ def main(argv: list[str] | None = None) -> int:
     cfg = checkpoint_config(ckpt)
     policy = policy_from_checkpoint(ckpt, device)
     motions = load_motions(args.motions or ckpt.get("motion_specs") or None, device=device, progress=False)
+    if args.clips:
+        motions = motions.select(clip_names(args.clips))
     common = {"checkpoint": args.checkpoint, "speed": args.speed, "device": device_name(device),
               "clips": motions.num_clips}  # fmt: skip
 
@@ -88,7 +102,36 @@ def main(argv: list[str] | None = None) -> int:
                   "success": float(np.mean([r["success"] for r in runs])),
                   "survived_share": float(np.mean([r["survived_share"] for r in runs]))})  # fmt: skip
         policy.log_std.copy_(configured)
+
+    names = [c.name for c in motions.clips]
+    for scale in args.weight_scales:
+        runs = [evaluator.run(perturbed_actor(policy, scale, seed), speed=args.speed)
+                for seed in range(args.perturb_repeats)]  # fmt: skip
+        succeeded = np.array([[r.success for r in run] for run in runs])  # repeats x clips
+        rates = succeeded.mean(axis=0)
+        flipping = [i for i, rate in enumerate(rates) if 0 < rate < 1 or bool(rate) != full[i].success]
+        emit({**common, "case": "weight_perturbation", "relative_scale": scale, "repeats": args.perturb_repeats,
+              "unperturbed_success": float(np.mean([r.success for r in full])),
+              "success_each": [round(float(x), 4) for x in succeeded.mean(axis=1)],
+              "survived_share_each": [round(_shares(run)["survived_share"], 4) for run in runs],
+              "success_mean": float(succeeded.mean()), "success_sd": float(succeeded.mean(axis=1).std(ddof=1))
+              if args.perturb_repeats > 1 else 0.0,
+              "clips_that_flip": len(flipping),
+              "flipping_clips": {names[i]: {"unperturbed": bool(full[i].success), "success_rate": float(rates[i])}
+                                 for i in flipping}})  # fmt: skip
     return 0
+
+
+def perturbed_actor(policy, scale: float, seed: int):
+    """A copy of ``policy`` whose actor weights carry Gaussian noise of ``scale`` times each
+    tensor's mean absolute value (seeded on the CPU, so every device draws the same noise)."""
+    out = copy.deepcopy(policy)
+    generator = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for weight in out.actor.parameters():
+            noise = torch.randn(weight.shape, generator=generator, dtype=torch.float32)
+            weight.add_((noise * scale * weight.abs().mean().item()).to(weight.device, weight.dtype))
+    return out
 
 
 if __name__ == "__main__":
