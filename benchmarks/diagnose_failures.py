@@ -104,20 +104,21 @@ def main(argv: list[str] | None = None) -> int:
         policy.log_std.copy_(configured)
 
     names = [c.name for c in motions.clips]
+    unperturbed = np.array([r.success for r in full])
     for scale in args.weight_scales:
         runs = [evaluator.run(perturbed_actor(policy, scale, seed), speed=args.speed)
                 for seed in range(args.perturb_repeats)]  # fmt: skip
         succeeded = np.array([[r.success for r in run] for run in runs])  # repeats x clips
-        rates = succeeded.mean(axis=0)
-        flipping = [i for i, rate in enumerate(rates) if 0 < rate < 1 or bool(rate) != full[i].success]
+        rates, per_seed = succeeded.mean(axis=0), succeeded.mean(axis=1)
+        flipping = [i for i, rate in enumerate(rates) if 0 < rate < 1 or bool(rate) != unperturbed[i]]
         emit({**common, "case": "weight_perturbation", "relative_scale": scale, "repeats": args.perturb_repeats,
-              "unperturbed_success": float(np.mean([r.success for r in full])),
-              "success_each": [round(float(x), 4) for x in succeeded.mean(axis=1)],
+              "unperturbed_success": float(unperturbed.mean()),
+              "success_each": [round(float(x), 4) for x in per_seed],
               "survived_share_each": [round(_shares(run)["survived_share"], 4) for run in runs],
-              "success_mean": float(succeeded.mean()), "success_sd": float(succeeded.mean(axis=1).std(ddof=1))
-              if args.perturb_repeats > 1 else 0.0,
+              "success_mean": float(per_seed.mean()),
+              "success_sd": float(per_seed.std(ddof=1)) if len(per_seed) > 1 else 0.0,
               "clips_that_flip": len(flipping),
-              "flipping_clips": {names[i]: {"unperturbed": bool(full[i].success), "success_rate": float(rates[i])}
+              "flipping_clips": {names[i]: {"unperturbed": bool(unperturbed[i]), "success_rate": float(rates[i])}
                                  for i in flipping}})  # fmt: skip
     return 0
 

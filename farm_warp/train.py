@@ -43,6 +43,8 @@ VARIANTS = MoEVariant.__args__  # type: ignore[attr-defined]
 # fills in the rest after parsing.
 CONFIG_FLAGS = ("stage", "preset", "variant", "terrain", "seed", "bf16", "speed")
 DEFAULTS = {"stage": "base", "seed": 0, "variant": "res_moe", "speed": 1.25, "bf16": False}
+# What --stage mine uses (argparse dests); it refuses any other flag.
+MINING_FLAGS = ("stage", "base_checkpoint", "motions", "clips", "speed", "device", "out", "quiet")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -132,6 +134,7 @@ def run(args, dist, device: str | None) -> int:
     from farm_warp.motion.sources import load_motions
     from farm_warp.training.checkpoint import checkpoint_config, load_checkpoint
     from farm_warp.training.config import make_config, set_num_envs, set_seed
+    from farm_warp.training.mining import clip_names, mine
     from farm_warp.utils.configs import apply_overrides
 
     device = str(resolve_device(device))
@@ -143,16 +146,12 @@ def run(args, dist, device: str | None) -> int:
     if args.stage == "mine":
         if dist.enabled:
             raise ValueError("--stage mine runs in one process: start it without torchrun")
-        from farm_warp.training.mining import mine
-
         if not args.base_checkpoint:
             raise ValueError("--stage mine needs --base-checkpoint")
         refuse_training_flags_when_mining(args)
         ckpt = load_checkpoint(args.base_checkpoint)
         motions = load_motions(args.motions or ckpt.get("motion_specs") or None, device=device, progress=progress)
         if args.clips:
-            from farm_warp.training.mining import clip_names
-
             motions = motions.select(clip_names(args.clips))
         path = out / "mined_clips.json"
         report = mine(ckpt, motions, device, path, speed=args.speed, progress=progress)
@@ -220,8 +219,6 @@ def run(args, dist, device: str | None) -> int:
         if names and motions.names != names:  # e.g. a run trained on a subset of its motions
             motions = motions.select(names)
     elif args.clips:
-        from farm_warp.training.mining import clip_names
-
         motions = motions.select(clip_names(args.clips))
     if dist.is_main:
         ranks = f" x {dist.world_size} processes" if dist.enabled else ""
@@ -243,19 +240,16 @@ def run(args, dist, device: str | None) -> int:
 
 
 def refuse_training_flags_when_mining(args) -> None:
-    """--stage mine plays the base checkpoint as it was trained: a flag that shapes a training run
-    is an error, not silently dropped."""
-    given = [f"--{name}" for name in ("preset", "variant", "terrain", "seed", "bf16") if name in args.given_flags]
-    given += [flag for flag, value in (("--num-envs", args.num_envs), ("--iterations", args.iterations),
-                                       ("--eval-every", args.eval_every), ("--target-success", args.target_success),
-                                       ("--time-limit", args.time_limit), ("--stop-after", args.stop_after),
-                                       ("--resume", args.resume), ("--init-from", args.init_from))
-              if value is not None]  # fmt: skip
-    given += ["--set"] * bool(args.overrides) + ["--keep-checkpoints"] * args.keep_checkpoints
+    """--stage mine plays the base checkpoint as it was trained: any other flag given (every
+    option of the parser outside MINING_FLAGS) is an error, not silently dropped."""
+    given = [action.option_strings[0] for action in build_parser()._actions
+             if action.option_strings and action.dest not in MINING_FLAGS and action.dest != "help"
+             and (action.dest in args.given_flags if action.dest in CONFIG_FLAGS
+                  else getattr(args, action.dest) != action.default)]  # fmt: skip
     if given:
+        takes = ", ".join("--" + dest.replace("_", "-") for dest in MINING_FLAGS[1:])
         raise ValueError(f"--stage mine evaluates --base-checkpoint in its own config, one clip at a time: "
-                         f"{', '.join(given)} would not take effect (it takes --motions, --clips, --speed, "
-                         "--device and --out)")  # fmt: skip
+                         f"{', '.join(given)} would not take effect (it takes {takes})")  # fmt: skip
 
 
 def refuse_ignored_config_flags(args, cfg, where: str, exact: bool) -> None:
