@@ -28,7 +28,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import default_device, device_name, emit, timed  # noqa: E402
+from common import default_device, device_name, emit, minibatch_flops, timed  # noqa: E402
 
 from farm_warp.motion.sources import load_motions  # noqa: E402
 from farm_warp.training.checkpoint import load_checkpoint  # noqa: E402
@@ -39,19 +39,14 @@ from farm_warp.training.runner import Trainer  # noqa: E402
 def update_flops(trainer: Trainer) -> float:
     """FLOPs of one PPO update: one minibatch's forward and backward on a fresh rollout, counted by
     torch from the matmul and attention shapes, times the steps of an update."""
-    from torch.utils.flop_counter import FlopCounterMode
-
     ppo, cfg = trainer.ppo, trainer.cfg.ppo
     trainer.rollout()
     batch, _ = ppo.prepare(trainer.storage, trainer.bootstrap_values())
     total = batch["adv"].shape[0]
     size = ppo.minibatch_size(total)
-    minibatch = ppo.minibatch(batch, torch.arange(size, device=batch["adv"].device))
-    with FlopCounterMode(display=False) as counter:  # eager: compiling keeps the FLOPs; Adam adds few
-        loss, _ = ppo.minibatch_loss(*minibatch)
-        loss.backward()
+    flops = minibatch_flops(ppo, batch, size)
     trainer.storage.clear()
-    return float(counter.get_total_flops()) * cfg.epochs * (total // size)
+    return flops * cfg.epochs * (total // size)
 
 
 def profile_update(trainer: Trainer, top: int = 12) -> list[dict]:

@@ -8,14 +8,21 @@ import sys
 import time
 from typing import Callable
 
-import warp as wp
+try:
+    import warp as wp
+except ModuleNotFoundError:  # bench_update.py runs on PyTorch alone
+    wp = None
+else:
+    from farm_warp import quiet_warp
 
-from farm_warp import quiet_warp
-
-quiet_warp()
+    quiet_warp()
 
 
 def default_device() -> str:
+    if wp is None:
+        import torch
+
+        return "cuda" if torch.cuda.is_available() else "cpu"
     return "cuda" if wp.is_cuda_available() else "cpu"
 
 
@@ -42,3 +49,18 @@ def timed(fn: Callable[[], None], repeats: int, device: str, warmup: int = 1) ->
 def emit(record: dict) -> None:
     print(json.dumps(record), flush=True)
     sys.stdout.flush()
+
+
+def minibatch_flops(ppo, batch: dict, size: int) -> float:
+    """FLOPs of one gradient step's forward and backward on ``size`` samples of a prepared batch,
+    counted by torch from the matmul and attention shapes (eager; Adam adds few)."""
+    import torch
+    from torch.utils.flop_counter import FlopCounterMode
+
+    minibatch = ppo.minibatch(batch, torch.arange(size, device=batch["adv"].device))
+    with FlopCounterMode(display=False) as counter:
+        loss, _ = ppo.minibatch_loss(*minibatch)
+        loss.backward()
+    ppo.actor_opt.zero_grad(set_to_none=True)
+    ppo.critic_opt.zero_grad(set_to_none=True)
+    return float(counter.get_total_flops())

@@ -3,11 +3,14 @@
 import os as _os
 import sys as _sys
 
-import warp as _wp
-
-# Nothing here differentiates through Warp (torch trains the policy): skipping adjoint
-# code generation makes the first compile of the MuJoCo Warp stack ~40% faster.
-_wp.config.enable_backward = False
+try:
+    import warp as _wp
+except ModuleNotFoundError:  # the configs, the policy and PPO run without it (benchmarks/bench_update.py)
+    _wp = None
+else:
+    # Nothing here differentiates through Warp (torch trains the policy): skipping adjoint
+    # code generation makes the first compile of the MuJoCo Warp stack ~40% faster.
+    _wp.config.enable_backward = False
 
 __version__ = "0.1.0"
 
@@ -30,6 +33,8 @@ def quiet_warp() -> None:
     On a machine without an NVIDIA driver, Warp's native start-up prints a CUDA warning on every
     command (into tables and logs too); there it only means "CPU only", so Warp is initialised
     here with that one line swallowed. With a driver, Warp says what it says."""
+    if _wp is None:
+        raise ModuleNotFoundError("farm_warp's simulation needs Warp: pip install warp-lang (see the README)")
     _wp.config.log_level = _wp.LOG_WARNING
     if not _sys.platform.startswith("linux") or _cuda_driver_present():
         return

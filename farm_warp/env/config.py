@@ -3,9 +3,34 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 from farm_warp.articulation.config import SimConfig
-from farm_warp.env.terrain import TerrainConfig
+from farm_warp.kernels.layout import SELF_DIM, TARGET_DIM
+
+
+@dataclass
+class TerrainConfig:
+    kind: Literal["flat", "rough"] = "flat"
+    size: float = 20.0  # m, side of the square height field (rough)
+    resolution: float = 0.1  # m between height samples
+    bump_height: float = 0.04  # m, amplitude of the smooth random bumps
+    bump_length: float = 0.6  # m, spacing of the bumps' control points
+    ramp_height: float = 0.15  # m, height of the ramps (slopes)
+    ramp_count: int = 12
+    seed: int = 0
+    # Observation: points_per_side^2 heights around the root, heading-aligned. 16 points
+    # 0.1 m apart span +-0.75 m; obs_spacing = 2/15 spans +-1 m.
+    obs_points: int = 16
+    obs_spacing: float = 0.1
+
+    def validate(self) -> None:
+        if self.kind not in ("flat", "rough"):
+            raise ValueError(f"TerrainConfig.kind must be 'flat' or 'rough', got {self.kind!r}")
+        if self.obs_points < 1 or self.obs_spacing <= 0:
+            raise ValueError("TerrainConfig.obs_points must be >= 1 and obs_spacing > 0")
+        if self.kind == "rough" and (self.size < 8.0 or self.resolution <= 0):
+            raise ValueError("rough terrain needs size >= 8 m and resolution > 0")
 
 
 @dataclass
@@ -54,6 +79,11 @@ class EnvConfig:
     auto_reset: bool = True  # done envs restart at once (evaluation turns this off)
     check_actions: bool = True  # raise on NaN / inf actions (a device sync per step, or deferred: TrackingEnv)
     seed: int = 0
+
+    def observation_shapes(self) -> dict[str, tuple[int, ...]]:
+        """Per-env observation shapes (kernels/layout.py): what the env allocates and the policy reads."""
+        return {"self": (SELF_DIM,), "targets": (self.future_frames, TARGET_DIM),
+                "terrain": (self.terrain.obs_points**2,)}  # fmt: skip
 
     def validate(self) -> None:
         self.sim.validate()

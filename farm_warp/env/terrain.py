@@ -7,37 +7,11 @@ which continues beyond it; the same heights feed the terrain observation.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Literal
-
 import numpy as np
 import warp as wp
 
+from farm_warp.env.config import TerrainConfig
 from farm_warp.kernels.terrain import HeightGrid
-
-
-@dataclass
-class TerrainConfig:
-    kind: Literal["flat", "rough"] = "flat"
-    size: float = 20.0  # m, side of the square height field (rough)
-    resolution: float = 0.1  # m between height samples
-    bump_height: float = 0.04  # m, amplitude of the smooth random bumps
-    bump_length: float = 0.6  # m, spacing of the bumps' control points
-    ramp_height: float = 0.15  # m, height of the ramps (slopes)
-    ramp_count: int = 12
-    seed: int = 0
-    # Observation: points_per_side^2 heights around the root, heading-aligned. 16 points
-    # 0.1 m apart span +-0.75 m; obs_spacing = 2/15 spans +-1 m.
-    obs_points: int = 16
-    obs_spacing: float = 0.1
-
-    def validate(self) -> None:
-        if self.kind not in ("flat", "rough"):
-            raise ValueError(f"TerrainConfig.kind must be 'flat' or 'rough', got {self.kind!r}")
-        if self.obs_points < 1 or self.obs_spacing <= 0:
-            raise ValueError("TerrainConfig.obs_points must be >= 1 and obs_spacing > 0")
-        if self.kind == "rough" and (self.size < 8.0 or self.resolution <= 0):
-            raise ValueError("rough terrain needs size >= 8 m and resolution > 0")
 
 
 def rough_heights(cfg: TerrainConfig) -> np.ndarray:

@@ -32,9 +32,6 @@ from farm_warp.kernels import terrain as terrain_kernels
 from farm_warp.motion.library import MotionLibrary
 from farm_warp.motion.reference import ReferenceSampler
 
-SELF_DIM = obs_kernels.SELF_DIM
-TARGET_DIM = obs_kernels.TARGET_DIM
-
 
 class TrackingEnv:
     def __init__(self, config: EnvConfig, motions: MotionLibrary, device: str | None = "cpu",
@@ -83,10 +80,10 @@ class TrackingEnv:
         self._next_qd = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
 
         # Outputs.
-        terrain_dim = cfg.terrain.obs_points**2
-        self._obs_self = wp.zeros((n, SELF_DIM), dtype=float, device=dev)
-        self._obs_targets = wp.zeros((n, k, TARGET_DIM), dtype=float, device=dev)
-        self._obs_terrain = wp.zeros((n, terrain_dim), dtype=float, device=dev)
+        shapes = cfg.observation_shapes()
+        self._obs_self = wp.zeros((n, *shapes["self"]), dtype=float, device=dev)
+        self._obs_targets = wp.zeros((n, *shapes["targets"]), dtype=float, device=dev)
+        self._obs_terrain = wp.zeros((n, *shapes["terrain"]), dtype=float, device=dev)
         self._reward = wp.zeros(n, dtype=float, device=dev)
         self._terms = wp.zeros((n, reward_kernels.NUM_TERMS), dtype=float, device=dev)
         self._terminated = wp.zeros(n, dtype=wp.bool, device=dev)

@@ -15,15 +15,10 @@ from __future__ import annotations
 
 import warp as wp
 
+from farm_warp.kernels.layout import (NUM_BODIES, SELF_ANG, SELF_LIN, SELF_POS, SELF_ROT, TARGET_BODY_FEATURES,
+                                      TARGET_DIM)
 from farm_warp.kernels.math import heading_quat, tan_norm_normal, tan_norm_tangent
 from farm_warp.kernels.terrain import HeightGrid, terrain_height
-
-NUM_BODIES = 24
-SELF_DIM = 1 + 3 * (NUM_BODIES - 1) + 6 * NUM_BODIES + 3 * NUM_BODIES + 3 * NUM_BODIES  # 358
-TARGET_BODY_FEATURES = 18
-TARGET_DIM = TARGET_BODY_FEATURES * NUM_BODIES + 1  # 433
-# Offsets of each block in the self observation.
-SELF_POS, SELF_ROT, SELF_LIN, SELF_ANG = 1, 70, 214, 286
 
 
 @wp.func

@@ -54,7 +54,7 @@ class ActorCritic(nn.Module):
         return self.critic(flat).squeeze(-1)
 
     def distribution(self, mean: torch.Tensor) -> torch.distributions.Normal:
-        return torch.distributions.Normal(mean.float(), self.log_std.exp().expand_as(mean))
+        return torch.distributions.Normal(mean.float(), self.log_std.exp().expand_as(mean), validate_args=False)
 
     @torch.no_grad()
     def act(self, obs: dict[str, torch.Tensor], deterministic: bool = False, generator: torch.Generator | None = None):
