@@ -15,9 +15,10 @@ router's choices, here those of an untrained router).
 
 One JSON line per case ("bench": "update"): seconds per update, per gradient step, the update's
 FLOPs (counted by torch from the shapes) and achieved TFLOP/s, peak GPU memory; the rollout's
-policy forward per env step, eager and replayed as a CUDA graph; and, from a simulator rate you
-give (``--sim-env-steps-per-s``, default the 204k measured on one H100 with bench_env.py), the
-training throughput these parts add up to: an estimate, labelled as one. ``--sweep`` adds one
+policy forward per env step, eager and replayed as a CUDA graph; and, from a simulator rate
+(``--sim-env-steps-per-s``; on CUDA by default the 204k that bench_env.py measured on one H100,
+flat ground), the training throughput these parts add up to: an upper-bound estimate, labelled
+as one (it leaves out the rollout's bookkeeping, the bootstrap forward and the normalisers). ``--sweep`` adds one
 line per minibatch size ("bench": "update_step"): time and peak memory of one gradient step.
 """
 
@@ -27,13 +28,12 @@ import argparse
 import contextlib
 import gc
 import sys
-import time
 from pathlib import Path
 
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import default_device, device_name, emit, minibatch_flops  # noqa: E402
+from common import default_device, device_name, emit, minibatch_flops, timed  # noqa: E402
 
 from farm_warp import skeleton as sk  # noqa: E402
 from farm_warp.policy.actor_critic import ActorCritic  # noqa: E402
@@ -84,22 +84,6 @@ def fill_rollout(policy: ActorCritic, ppo: PPO, storage: RolloutStorage, generat
     return policy.value_norm.denormalize(last)
 
 
-def synchronize(device: torch.device) -> None:
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
-
-
-def seconds(fn, device: torch.device, repeats: int, warmup: int = 1) -> float:
-    for _ in range(warmup):
-        fn()
-    synchronize(device)
-    start = time.perf_counter()
-    for _ in range(repeats):
-        fn()
-    synchronize(device)
-    return (time.perf_counter() - start) / repeats
-
-
 def forward_seconds(policy: ActorCritic, ppo: PPO, storage: RolloutStorage, generator: torch.Generator,
                     device: torch.device) -> tuple[float, float | None]:  # fmt: skip
     """The rollout's policy forward (``act``, sampling included) per env step: eager, and replayed
@@ -111,7 +95,7 @@ def forward_seconds(policy: ActorCritic, ppo: PPO, storage: RolloutStorage, gene
         with ppo.autocast():
             policy.act(obs, generator=generator)
 
-    t_eager = seconds(eager, device, repeats=20, warmup=3)
+    t_eager = timed(eager, 20, str(device), warmup=3)
     if device.type != "cuda":
         return t_eager, None
     # Autocast's weight cache would keep casts made during capture: graphs need it off.
@@ -127,7 +111,7 @@ def forward_seconds(policy: ActorCritic, ppo: PPO, storage: RolloutStorage, gene
     graph = torch.cuda.CUDAGraph()
     with torch.cuda.graph(graph), cast():
         policy.act(obs)
-    return t_eager, seconds(graph.replay, device, repeats=20, warmup=3)
+    return t_eager, timed(graph.replay, 20, str(device), warmup=3)
 
 
 def peak_memory_gib(device: torch.device) -> float | None:
@@ -151,25 +135,29 @@ def measure_update(cfg: TrainConfig, device: torch.device, args) -> dict:
     for start in range(0, min(2, total // size) * size, size):  # warm-up: allocator, cuDNN plans, compile
         ppo.step(batch, torch.arange(start, start + size, device=device))
     reset_peak(device)
-    t_update = seconds(lambda: ppo.update(storage, last), device, repeats=args.repeats, warmup=0)
+    t_update = timed(lambda: ppo.update(storage, last), args.repeats, str(device), warmup=0)
+    peak = peak_memory_gib(device)  # before the FLOP count's eager step, which has its own peak
     flops = minibatch_flops(ppo, batch, size) * steps
-    n, horizon = cfg.env.num_envs, cfg.ppo.horizon
-    t_sim = horizon * n / args.sim_env_steps_per_s
-    estimate = horizon * n / (t_sim + horizon * t_forward + t_update)
     record = {
+        "minibatch_size": size,
         "update_s": round(t_update, 4),
         "update_steps": steps,
         "step_ms": round(1e3 * t_update / steps, 3),
         "update_tflop": round(flops / 1e12, 3),
         "update_tflop_per_s": round(flops / 1e12 / t_update, 2),
-        "peak_gpu_memory_gib": peak_memory_gib(device),
+        "peak_gpu_memory_gib": peak,
         "forward_ms_per_env_step": round(1e3 * t_forward, 3),
         "forward_graph_ms_per_env_step": round(1e3 * t_graph, 3) if t_graph is not None else None,
-        "estimate_sim_env_steps_per_s": args.sim_env_steps_per_s,
-        "estimate_training_env_steps_per_s": round(estimate, 1),
-        "estimate_share_update": round(t_update / (t_sim + horizon * t_forward + t_update), 3),
     }
-    del policy, ppo, storage, batch
+    sim_rate = args.sim_env_steps_per_s or (H100_SIM_ENV_STEPS_PER_S if device.type == "cuda" else None)
+    if sim_rate:
+        # An upper bound: it leaves out the rollout's bookkeeping and storage copies, the
+        # bootstrap forward and the normaliser updates, and the terrain's effect on physics.
+        n, horizon = cfg.env.num_envs, cfg.ppo.horizon
+        iteration = horizon * n / sim_rate + horizon * t_forward + t_update
+        record.update({"estimate_sim_env_steps_per_s": sim_rate,
+                       "estimate_training_env_steps_per_s": round(horizon * n / iteration, 1),
+                       "estimate_share_update": round(t_update / iteration, 3)})  # fmt: skip
     return record
 
 
@@ -186,18 +174,23 @@ def measure_step_sizes(cfg: TrainConfig, device: torch.device, args) -> list[dic
             lines.append({"minibatch_size": size, "skipped": f"larger than the rollout's {total} samples"})
             continue
         idx = torch.arange(size, device=device)
+        failure = None
         try:
             ppo.step(batch, idx)
             reset_peak(device)
-            t = seconds(lambda: ppo.step(batch, idx), device, repeats=3, warmup=1)  # noqa: B023
-        except (torch.OutOfMemoryError, RuntimeError):  # cuDNN can fail after an OOM too
-            lines.append({"minibatch_size": size, "out_of_memory": True})
-            gc.collect()
-            torch.cuda.empty_cache()
+            t = timed(lambda: ppo.step(batch, idx), 3, str(device), warmup=1)  # noqa: B023
+        except torch.OutOfMemoryError:
+            failure = {"out_of_memory": True}
+        except RuntimeError as error:  # e.g. cuDNN's attention failing to allocate after an OOM
+            if device.type != "cuda":
+                raise
+            failure = {"error": str(error).splitlines()[0][:200]}
+        if failure is not None:
+            release(device)  # outside the handler: its traceback no longer holds the activations
+            lines.append({"minibatch_size": size, **failure})
             continue
         lines.append({"minibatch_size": size, "step_ms": round(1e3 * t, 3),
                       "samples_per_s": round(size / t, 1), "peak_gpu_memory_gib": peak_memory_gib(device)})  # fmt: skip
-    del policy, ppo, storage, batch
     return lines
 
 
@@ -230,21 +223,26 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--preset", nargs="*", default=["paper"], choices=PRESETS)
     parser.add_argument("--envs", nargs="*", type=int, default=[4096])
     parser.add_argument("--recipe", nargs="*", default=["preset"], metavar="R",
-                        help="'preset' (the preset's epochs x minibatches) and/or EPOCHSxMINIBATCHES, e.g. 5x16")
+                        help="'preset' (the preset's epochs x minibatches) and/or EPOCHSxMINIBATCHES, e.g. 5x16; "
+                             "none at all (a bare --recipe): only the --sweep lines")
     parser.add_argument("--policies", nargs="*", default=["base", "farm"], choices=["base", "farm"])
     parser.add_argument("--precisions", nargs="*", default=None, choices=["fp32", "bf16"],
                         help="default: fp32 and bf16 on CUDA, fp32 on the CPU (bf16 autocasts on CUDA only)")
     parser.add_argument("--compile", nargs="*", default=["eager"], choices=["eager", "compiled"])
     parser.add_argument("--moe-execution", default="dense", choices=["dense", "gather"])
-    parser.add_argument("--repeats", type=int, default=1, help="timed updates per case (after a warm-up step)")
+    parser.add_argument("--repeats", type=int, default=1,
+                        help="timed updates per case (after a warm-up of up to two gradient steps)")
     parser.add_argument("--sweep", nargs="*", type=int, default=[],
                         help="minibatch sizes for one-step lines (time, peak memory), per policy and precision")
-    parser.add_argument("--sim-env-steps-per-s", type=float, default=H100_SIM_ENV_STEPS_PER_S,
-                        help="the simulator's rate that the training estimate adds (bench_env.py on the same GPU)")
+    parser.add_argument("--sim-env-steps-per-s", type=float, default=None,
+                        help="the simulator's rate that the training estimate adds (bench_env.py on the same "
+                             "device); default on CUDA: the 204k of one H100, on the CPU: no estimate")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     if args.repeats < 1:
         raise SystemExit("--repeats must be >= 1")
+    if not (args.recipe or args.sweep):
+        raise SystemExit("nothing to measure: give --recipe R or --sweep SIZES")
     device = torch.device(args.device or default_device())
     if args.precisions is None:
         args.precisions = ["fp32", "bf16"] if device.type == "cuda" else ["fp32"]
@@ -252,7 +250,7 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit("--precisions bf16: PPOConfig.bf16 autocasts on CUDA only; on the CPU use fp32")
     recipes = [(text, parse_recipe(text)) for text in args.recipe]
     common = {"bench": "update", "device": str(device), "device_name": device_name(str(device)),
-              "moe_execution": args.moe_execution}  # fmt: skip
+              "torch": torch.__version__, "moe_execution": args.moe_execution, "repeats": args.repeats}  # fmt: skip
     for preset in args.preset:
         for envs in args.envs:
             for (recipe_text, recipe), compiled in ((r, c == "compiled") for r in recipes for c in args.compile):
@@ -261,8 +259,7 @@ def main(argv: list[str] | None = None) -> None:
                         cfg = case_config(args, preset, envs, stage, precision, recipe, compiled)
                         record = {**common, "preset": preset, "envs": envs, "policy": stage, "precision": precision,
                                   "compiled": compiled, "recipe": recipe_text, "epochs": cfg.ppo.epochs,
-                                  "minibatches": cfg.ppo.minibatches,
-                                  "minibatch_size": envs * cfg.ppo.horizon // cfg.ppo.minibatches}  # fmt: skip
+                                  "minibatches": cfg.ppo.minibatches}  # fmt: skip
                         record.update(measure_update(cfg, device, args))
                         emit(record)
                         release(device)

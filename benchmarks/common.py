@@ -34,15 +34,25 @@ def device_name(device: str) -> str:
     return f"cpu ({platform.processor() or platform.machine()})"
 
 
+def synchronize(device: str) -> None:
+    """Wait for all work on the device (Warp's and torch's streams alike)."""
+    if wp is not None:
+        wp.synchronize_device(device)
+    elif device.startswith("cuda"):
+        import torch
+
+        torch.cuda.synchronize(device)
+
+
 def timed(fn: Callable[[], None], repeats: int, device: str, warmup: int = 1) -> float:
     """Seconds per call of fn, synchronising the device around the timed loop."""
     for _ in range(warmup):
         fn()
-    wp.synchronize_device(device)
+    synchronize(device)
     start = time.perf_counter()
     for _ in range(repeats):
         fn()
-    wp.synchronize_device(device)
+    synchronize(device)
     return (time.perf_counter() - start) / repeats
 
 

@@ -141,6 +141,18 @@ def test_frozen_parameters_get_no_gradient_and_do_not_change():
     assert stats.router_loss > 0
 
 
+def test_an_update_that_goes_non_finite_raises():
+    # The action distribution skips argument validation (it would wait for the GPU), so the
+    # update itself must stop a NaN from reaching a checkpoint.
+    base, _ = _pair()
+    storage = _random_storage(base)
+    ppo = PPO(base, PPOConfig(epochs=1, minibatches=2), torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        base.critic[0].weight[0, 0] = float("nan")
+    with pytest.raises(FloatingPointError, match=r"critic_loss.* not finite"):
+        ppo.update(storage, torch.zeros(16))
+
+
 def test_after_farm_updates_the_experts_change_the_actions_they_run_on():
     _, moe = _pair()
     moe.freeze_base()

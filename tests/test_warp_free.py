@@ -37,6 +37,6 @@ def test_update_benchmark_runs_without_warp():
 
 def test_the_simulation_says_it_needs_warp():
     out = run_blocked("from farm_warp.env import TrackingEnv")
-    assert out.returncode != 0 and "warp" in out.stderr
+    assert out.returncode != 0 and "import of warp halted" in out.stderr
     out = run_blocked("import farm_warp; farm_warp.quiet_warp()")
     assert out.returncode != 0 and "needs Warp: pip install warp-lang" in out.stderr

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import math
 from dataclasses import dataclass
 
 import torch
@@ -77,7 +78,12 @@ class PPO:
                 sums += self.step(batch, order[start : start + size])
                 count += 1
         means = self.dist.all_reduce_sum(sums / count) / self.dist.world_size
-        return UpdateStats(**dict(zip(STEP_STATS, means.tolist(), strict=True)), advantage_std=float(advantage_std))
+        stats = dict(zip(STEP_STATS, means.tolist(), strict=True))  # the update's one host sync
+        bad = [k for k, v in stats.items() if not math.isfinite(v)]
+        if bad:  # raised before the caller saves the weights these steps made non-finite
+            raise FloatingPointError(f"the PPO update's {', '.join(bad)} are not finite: NaN or inf in the "
+                                     "networks, their inputs or the advantages")  # fmt: skip
+        return UpdateStats(**stats, advantage_std=float(advantage_std))
 
     def minibatch_size(self, total: int) -> int:
         """Samples per gradient step: the rollout's ``total`` split into ``cfg.minibatches``."""
