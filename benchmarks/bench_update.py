@@ -48,12 +48,10 @@ def build(cfg: TrainConfig, device: torch.device, seed: int) -> tuple[ActorCriti
     torch.manual_seed(seed)
     shapes = cfg.env.observation_shapes()
     policy = ActorCritic(cfg.policy, shapes, sk.NUM_DOFS, moe=cfg.uses_moe).to(device)
-    if cfg.uses_moe and cfg.policy.moe.freezes_base:
+    if cfg.freezes_base:
         policy.freeze_base()
-    moe = cfg.policy.moe
-    lambda_speed = moe.lambda_speed if (cfg.uses_moe and moe.uses_sar) else 0.0
     generator = torch.Generator(device=device).manual_seed(seed)
-    ppo = PPO(policy, cfg.ppo, generator, lambda_speed)
+    ppo = PPO(policy, cfg.ppo, generator, cfg.router_loss_weight)
     storage = RolloutStorage(cfg.ppo.horizon, cfg.env.num_envs, shapes, sk.NUM_DOFS, device)
     return policy, ppo, storage
 

@@ -72,6 +72,17 @@ class TrainConfig:
     def uses_moe(self) -> bool:
         return self.stage == "farm" and self.policy.moe.uses_moe
 
+    @property
+    def freezes_base(self) -> bool:
+        """The MoE variants whose base tracker stays fixed while the experts learn."""
+        return self.uses_moe and self.policy.moe.freezes_base
+
+    @property
+    def router_loss_weight(self) -> float:
+        """PPO's lambda_speed: the SAR router's cross-entropy weight, 0 where there is no SAR."""
+        moe = self.policy.moe
+        return moe.lambda_speed if (self.uses_moe and moe.uses_sar) else 0.0
+
     def validate(self) -> None:
         if self.stage not in ("base", "farm"):
             raise ValueError(f"TrainConfig.stage must be 'base' or 'farm', got {self.stage!r}")

@@ -53,13 +53,11 @@ class Trainer:
             if base_checkpoint is None:
                 raise ValueError("--stage farm needs --base-checkpoint (a checkpoint of --stage base)")
             self._load_base(base_checkpoint, shapes)
-        if cfg.uses_moe and cfg.policy.moe.freezes_base:
+        if cfg.freezes_base:
             self.policy.freeze_base()
         dist.broadcast_module(self.policy)
         self.generator = torch.Generator(device=self.device).manual_seed(cfg.seed + RANK_SEED_STRIDE * dist.rank)
-        moe = cfg.policy.moe
-        lambda_speed = moe.lambda_speed if (cfg.uses_moe and moe.uses_sar) else 0.0
-        self.ppo = PPO(self.policy, cfg.ppo, self.generator, lambda_speed, dist)
+        self.ppo = PPO(self.policy, cfg.ppo, self.generator, cfg.router_loss_weight, dist)
         n = cfg.env.num_envs
         self.storage = RolloutStorage(cfg.ppo.horizon, n, shapes, sk.NUM_DOFS, self.device)
         self.episode_return = torch.zeros(n, device=self.device)
@@ -344,7 +342,7 @@ class Trainer:
                                          "manifests differ); resume with the same --motions")  # fmt: skip
         raw = "policy_train" if "policy_train" in ckpt else "policy"  # the raw weights, when it averaged
         load_strict(self.policy, ckpt[raw], f"the checkpoint's {raw}")
-        if self.cfg.uses_moe and self.cfg.policy.moe.freezes_base:
+        if self.cfg.freezes_base:
             self.policy.freeze_base()
         self.ppo.load_state_dict(ckpt["ppo"])
         self.iteration = int(ckpt["iteration"])
