@@ -39,6 +39,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--weights", metavar="OUT.pt", help="write a weights-only checkpoint here")
     p.add_argument("--fp32", action="store_true", help="keep float32 weights (default: float16)")
+    p.add_argument(
+        "--critic-apart",
+        action="store_true",
+        help="with --weights: write the critic to OUT_critic.pt beside OUT.pt (files that must stay "
+        "small, e.g. for git or a transfer limit); every loader joins the two and needs both",
+    )
     p.add_argument("--onnx", metavar="OUT.onnx", help="write the actor as an ONNX model here")
     return p
 
@@ -48,6 +54,8 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if not (args.weights or args.onnx):
         p.error("nothing to export: give --weights OUT.pt and/or --onnx OUT.onnx")
+    if args.critic_apart and not args.weights:
+        p.error("--critic-apart splits a --weights file: give --weights OUT.pt")
     from farm_warp import quiet_warp
     from farm_warp.training.checkpoint import (
         average_checkpoints,
@@ -63,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
         ckpt = ckpts[0] if len(ckpts) == 1 else average_checkpoints(ckpts)
         written = []
         if args.weights:
-            written.append(save_weights(ckpt, Path(args.weights), half=not args.fp32))
+            written += save_weights(ckpt, Path(args.weights), half=not args.fp32, critic_apart=args.critic_apart)
         if args.onnx:
             from farm_warp.policy.onnx_export import deployment_metadata, export_onnx
 

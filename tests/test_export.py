@@ -9,7 +9,13 @@ import torch
 from farm_warp import export as export_cli
 from farm_warp.policy.actor_critic import ActorCritic
 from farm_warp.policy.onnx_export import export_onnx
-from farm_warp.training.checkpoint import CheckpointError, Start, load_checkpoint, policy_from_checkpoint
+from farm_warp.training.checkpoint import (
+    CheckpointError,
+    Start,
+    load_checkpoint,
+    policy_from_checkpoint,
+    save_weights,
+)
 from farm_warp.training.presets import make_config, preset_policy
 from farm_warp.training.runner import Trainer
 
@@ -80,6 +86,30 @@ def test_export_cli_weights_and_onnx(embedded_library, tmp_path, capsys):
         Trainer(
             cfg, embedded_library.select(["walk"]), "cpu", tmp_path / "again", start=Start.resume(small), progress=False
         )
+
+    # the critic kept apart: two files that load as the one policy, and never one without the other
+    apart = tmp_path / "apart" / "w.pt"
+    assert export_cli.main(["--checkpoint", str(run), "--weights", str(apart), "--critic-apart"]) == 0
+    head = torch.load(apart, weights_only=True)
+    assert not any(k.startswith("critic.") for k in head["policy"]) and head["critic_file"] == "w_critic.pt"
+    joined = load_checkpoint(apart)
+    assert joined["policy"].keys() == small["policy"].keys()
+    assert all(torch.equal(joined["policy"][k], v) for k, v in small["policy"].items())
+    policy_from_checkpoint(joined, "cpu")  # strict: every key back
+    critic = apart.with_name("w_critic.pt")
+    other = tmp_path / "other" / "w.pt"  # another export's critic does not pair with these weights
+    moved = {k: v + 1e-2 if v.is_floating_point() else v for k, v in full["policy"].items()}
+    save_weights({**full, "policy": moved}, other, critic_apart=True)
+    critic.write_bytes(other.with_name("w_critic.pt").read_bytes())
+    with pytest.raises(CheckpointError, match="critic of other weights"):
+        load_checkpoint(apart)
+    critic.unlink()
+    with pytest.raises(CheckpointError, match="w_critic.pt, which is missing"):
+        load_checkpoint(apart)
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        export_cli.main(["--checkpoint", str(run), "--onnx", str(onnx_path), "--critic-apart"])
+    assert "--critic-apart splits a --weights file" in capsys.readouterr().err
     assert export_cli.main(["--checkpoint", str(tmp_path / "missing.pt"), "--onnx", str(onnx_path)]) == 2
     assert "no such checkpoint" in capsys.readouterr().err
 

@@ -80,8 +80,33 @@ def load_checkpoint(path: str | Path) -> dict:
     for key in ("config", "policy", "obs_shapes", "is_moe"):
         if key not in ckpt:
             raise CheckpointError(path, f"incomplete checkpoint: no '{key}'")
+    if "critic_file" in ckpt:
+        _join_critic(ckpt, path)
     ckpt["path"] = str(path)
     return ckpt
+
+
+def critic_path(path: str | Path) -> Path:
+    """Where a weights-only file written with ``critic_apart`` keeps its critic: beside it."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}_critic{path.suffix}")
+
+
+def _join_critic(ckpt: dict, path: Path) -> None:
+    """The critic a weights-only file keeps apart, back into its policy: every loader sees one
+    whole policy, and a file without its own critic is an error, never a fresh critic."""
+    cpath = path.parent / str(ckpt.pop("critic_file"))
+    if not cpath.exists():
+        raise CheckpointError(path, f"keeps its critic apart in {cpath.name}, which is missing beside it")
+    try:
+        part = torch.load(cpath, map_location="cpu", weights_only=True)
+    except Exception as e:
+        raise CheckpointError(cpath, _unreadable(cpath, e)) from None
+    if not isinstance(part, dict) or part.get("format") != CRITIC_FORMAT:
+        raise CheckpointError(cpath, f"not a farm_warp critic file (expected format {CRITIC_FORMAT!r})")
+    if part.get("actor_fingerprint") != weights_fingerprint(ckpt["policy"]):
+        raise CheckpointError(cpath, f"is the critic of other weights than {path.name}'s (written by another export)")
+    ckpt["policy"].update(part["critic"])
 
 
 def _unreadable(path: Path, error: Exception) -> str:
@@ -198,11 +223,30 @@ def weights_only(ckpt: dict, half: bool = True) -> dict:
     return out
 
 
-def save_weights(ckpt: dict, path: str | Path, half: bool = True) -> Path:
+CRITIC_FORMAT = "farm_warp.critic/1"
+CRITIC_PREFIX = "critic."
+
+
+def save_weights(ckpt: dict, path: str | Path, half: bool = True, critic_apart: bool = False) -> list[Path]:
+    """A weights-only file at ``path``. ``critic_apart``: the critic goes to ``critic_path(path)``
+    beside it (the wide critic alone is about 19 MB in float16), paired by a fingerprint of the
+    rest; loaders join the two and refuse either one alone. Returns the files written."""
     path = Path(path)
-    with atomic_path(path, suffix=".pt") as tmp:
-        torch.save(weights_only(ckpt, half), tmp)
-    return path
+    out = weights_only(ckpt, half)
+    parts = [(path, out)]
+    if critic_apart:
+        critic = {k: v for k, v in out["policy"].items() if k.startswith(CRITIC_PREFIX)}
+        if not critic:
+            raise CheckpointError(ckpt.get("path", "checkpoint"), "its policy has no critic to keep apart")
+        out["policy"] = {k: v for k, v in out["policy"].items() if k not in critic}
+        cpath = critic_path(path)
+        out["critic_file"] = cpath.name
+        part = {"format": CRITIC_FORMAT, "critic": critic, "actor_fingerprint": weights_fingerprint(out["policy"])}
+        parts.insert(0, (cpath, part))  # the critic first: the file naming it never exists without it
+    for where, payload in parts:
+        with atomic_path(where, suffix=".pt") as tmp:
+            torch.save(payload, tmp)
+    return [where for where, _ in reversed(parts)]
 
 
 def average_checkpoints(ckpts: list[dict]) -> dict:
