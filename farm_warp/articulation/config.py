@@ -6,11 +6,18 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+Physics = Literal["mujoco_warp", "mujoco_c"]
+PHYSICS: tuple[str, ...] = ("mujoco_warp", "mujoco_c")
+
 
 @dataclass
 class SimConfig:
     """Physics and PD settings. Defaults: 30 Hz control, 120 Hz physics, MuJoCo Warp."""
 
+    # The engine that steps the worlds: MuJoCo Warp (Warp kernels, cuda or cpu), or MuJoCo's C
+    # engine (cpu only: Newton's converted model, many worlds across threads, articulation/mujoco_c.py).
+    physics: Physics = "mujoco_warp"
+    cpu_threads: int = 0  # mujoco_c: threads that step the worlds (0: every core this process may use)
     control_hz: float = 30.0
     substeps: int = 4  # physics steps per control step (120 Hz); must be even (state double-buffering)
     pd_mode: Literal["implicit", "explicit"] = "implicit"  # see farm_warp/kernels/pd.py
@@ -48,5 +55,9 @@ class SimConfig:
             raise ValueError(f"SimConfig.control_hz must be positive, got {self.control_hz}")
         if self.pd_mode not in ("implicit", "explicit"):
             raise ValueError(f"SimConfig.pd_mode must be 'implicit' or 'explicit', got {self.pd_mode!r}")
+        if self.physics not in PHYSICS:
+            raise ValueError(f"SimConfig.physics must be one of {', '.join(PHYSICS)}, got {self.physics!r}")
+        if self.cpu_threads < 0:
+            raise ValueError(f"SimConfig.cpu_threads must be >= 0 (0: every core), got {self.cpu_threads}")
         if self.gain_scale < 0:
             raise ValueError(f"SimConfig.gain_scale must be >= 0, got {self.gain_scale}")

@@ -1,4 +1,4 @@
-"""N SMPL humanoid worlds in Newton, stepped by MuJoCo Warp, exposed as torch views.
+"""N SMPL humanoid worlds in Newton, stepped by MuJoCo Warp or MuJoCo's C engine, as torch views.
 
     worlds = HumanoidWorlds(num_worlds=16, device="cpu")
     worlds.actions.uniform_(-0.1, 0.1)   # (N, 69) in [-1, 1]
@@ -120,8 +120,18 @@ class HumanoidWorlds:
         if model.joint_coord_count != n * COORDS_PER_WORLD or model.body_count != n * sk.NUM_BODIES:
             raise RuntimeError("unexpected Newton model layout: worlds are not contiguous")
 
+        self.physics = config.physics
+        if self.physics == "mujoco_c" and self.device.is_cuda:
+            raise ValueError(
+                f"SimConfig.physics 'mujoco_c' (MuJoCo's C engine) runs on the CPU only; on {self.device} "
+                "use 'mujoco_warp'"
+            )
+        on_c = self.physics == "mujoco_c"
+        # On the C path Newton converts the model (template world) and steps nothing itself.
         self.solver = SolverMuJoCo(
             model,
+            use_mujoco_cpu=on_c,
+            separate_worlds=True if on_c else None,  # C: the template world alone
             solver=config.solver,
             integrator=config.integrator,
             cone=config.cone,
@@ -131,12 +141,28 @@ class HumanoidWorlds:
             njmax=config.njmax,
             nconmax=config.nconmax,
         )
-        # Hitting the iteration cap is routine with 10 iterations (mjlab's setting); capacity
-        # overflows (contacts, constraint rows) still print.
-        import mujoco_warp as mjw
+        self.c_engine = None  # the MuJoCoCStepper on the C path
+        if on_c:
+            from farm_warp.articulation.mujoco_c import MuJoCoCStepper, default_threads
 
-        opt = self.solver.mjw_model.opt
-        opt.warn_overflow = int(opt.warn_overflow) & ~int(mjw.OverflowType.ITERATIONS | mjw.OverflowType.LS_ITERATIONS)
+            explicit = config.pd_mode == "explicit"
+            self.c_engine = MuJoCoCStepper(
+                self.solver.mj_model,
+                n,
+                config.physics_dt,
+                1 if explicit else config.substeps,  # explicit torques change every substep
+                explicit,
+                config.cpu_threads or default_threads(),
+            )
+        else:
+            # Hitting the iteration cap is routine with 10 iterations (mjlab's setting); capacity
+            # overflows (contacts, constraint rows) still print.
+            import mujoco_warp as mjw
+
+            opt = self.solver.mjw_model.opt
+            opt.warn_overflow = int(opt.warn_overflow) & ~int(
+                mjw.OverflowType.ITERATIONS | mjw.OverflowType.LS_ITERATIONS
+            )
         self.state_0, self.state_1 = model.state(), model.state()
         self.control = model.control()
 
@@ -155,7 +181,7 @@ class HumanoidWorlds:
         self._torques = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
         self._power = wp.zeros(n, dtype=float, device=dev)
         self._body_lin_vel = wp.zeros(n * sk.NUM_BODIES, dtype=wp.vec3, device=dev)
-        self._root_com = wp.vec3(*model.body_com.numpy()[0].tolist())
+        self.root_com = wp.vec3(*model.body_com.numpy()[0].tolist())
 
         # Staging buffers for resets (rows of the masked worlds are used).
         self._reset_mask = wp.zeros(n + 1, dtype=bool, device=dev)  # +1: Newton's global world slot
@@ -170,7 +196,7 @@ class HumanoidWorlds:
         self.wp = {"action_offset": self._action_offset, "power": self._power, "body_lin_vel": self._body_lin_vel}
         self._make_views()
         self._graph = None
-        if config.use_graph:
+        if config.use_graph and self.capturable:
             self.simulate()  # warm-up: compiles kernels and lets the solver allocate outside capture
             with wp.ScopedCapture(device=dev) as capture:
                 self.simulate()
@@ -185,6 +211,11 @@ class HumanoidWorlds:
         root_quat = torch.tensor([0.0, 0.0, 0.0, 1.0], device=self.torch_device).repeat(n, 1)
         self.actions.zero_()
         self.reset(torch.arange(n, device=self.torch_device), root_pos, root_quat, zeros)
+
+    @property
+    def capturable(self) -> bool:
+        """Whether a control step can be captured as a graph (MuJoCo's C engine runs outside Warp)."""
+        return self.c_engine is None
 
     # ------------------------------------------------------------------ views
     def _make_views(self) -> None:
@@ -222,31 +253,56 @@ class HumanoidWorlds:
             outputs=[self.control.joint_target_q, self._targets, self._power],
             device=dev,
         )
-        explicit = int(cfg.pd_mode == "explicit")
-        for _ in range(cfg.substeps):
-            wp.launch(
-                pd_kernels.pd_torques,
-                dim=(n, sk.NUM_DOFS),
-                inputs=[
-                    self._targets,
-                    self.state_0.joint_q,
-                    self.state_0.joint_qd,
-                    self.kp,
-                    self.kd,
-                    self.effort_limit,
-                    COORDS_PER_WORLD,
-                    7,
-                    DOFS_PER_WORLD,
-                    6,
-                    1.0 / cfg.substeps,
-                    explicit,
-                ],
-                outputs=[self.control.joint_f, self._torques, self._power],
-                device=dev,
-            )
-            self.solver.step(self.state_0, self.state_1, self.control, None, cfg.physics_dt)
-            self.state_0, self.state_1 = self.state_1, self.state_0
+        if self.c_engine is not None:
+            self._simulate_c()
+        else:
+            for _ in range(cfg.substeps):
+                self._pd_torques(self.state_0)
+                self.solver.step(self.state_0, self.state_1, self.control, None, cfg.physics_dt)
+                self.state_0, self.state_1 = self.state_1, self.state_0
         self._update_body_velocities()
+
+    def _pd_torques(self, state) -> None:
+        """One substep's PD torques from ``state`` (into joint_f too in explicit mode) and power."""
+        cfg = self.config
+        wp.launch(
+            pd_kernels.pd_torques,
+            dim=(self.num_worlds, sk.NUM_DOFS),
+            inputs=[
+                self._targets,
+                state.joint_q,
+                state.joint_qd,
+                self.kp,
+                self.kd,
+                self.effort_limit,
+                COORDS_PER_WORLD,
+                7,
+                DOFS_PER_WORLD,
+                6,
+                1.0 / cfg.substeps,
+                int(cfg.pd_mode == "explicit"),
+            ],
+            outputs=[self.control.joint_f, self._torques, self._power],
+            device=self.device,
+        )
+
+    def _simulate_c(self) -> None:
+        """The substeps on MuJoCo's C engine, in rollouts of ``steps`` substeps each (all of the
+        control step with position actuators; one with explicit torques). The PD torques and power
+        of the substeps inside a rollout come from the states it returns, as on MuJoCo Warp."""
+        c, com, s0, s1 = self.c_engine, self.root_com, self.state_0, self.state_1
+        for _ in range(self.config.substeps // c.steps):
+            self._pd_torques(s0)
+            c.load(s0.joint_q, s0.joint_qd, com, COORDS_PER_WORLD, DOFS_PER_WORLD)
+            c.set_controls(self._targets, self.control.joint_f, DOFS_PER_WORLD)
+            c.run()
+            for step in range(c.steps - 1):
+                c.store(step, s1.joint_q, s1.joint_qd, com, COORDS_PER_WORLD, DOFS_PER_WORLD)
+                self._pd_torques(s1)
+            c.store(c.steps - 1, s0.joint_q, s0.joint_qd, com, COORDS_PER_WORLD, DOFS_PER_WORLD)
+        import newton
+
+        newton.eval_fk(self.model, s0.joint_q, s0.joint_qd, s0)
 
     def _update_body_velocities(self) -> None:
         wp.launch(
@@ -273,14 +329,16 @@ class HumanoidWorlds:
     def persistent_arrays(self) -> dict[str, wp.array]:
         """Everything the next step depends on: the state and the solver's warm start."""
         s0 = self.state_0
-        return {
+        arrays = {
             "joint_q": s0.joint_q,
             "joint_qd": s0.joint_qd,
             "body_q": s0.body_q,
             "body_qd": s0.body_qd,
             "body_lin_vel": self._body_lin_vel,
-            "qacc_warmstart": self.solver.mjw_data.qacc_warmstart,
         }
+        if self.c_engine is None:  # MuJoCo's C engine keeps no warm start between control steps
+            arrays["qacc_warmstart"] = self.solver.mjw_data.qacc_warmstart
+        return arrays
 
     # ------------------------------------------------------------------ resets
     def reset(
@@ -356,7 +414,7 @@ class HumanoidWorlds:
                 self._reset_root_ang_vel,
                 self._reset_q,
                 self._reset_qd,
-                self._root_com,
+                self.root_com,
                 COORDS_PER_WORLD,
                 DOFS_PER_WORLD,
             ],
@@ -370,7 +428,8 @@ class HumanoidWorlds:
         slot last) and recompute their body poses and velocities from joint_q / joint_qd."""
         from newton import StateFlags
 
-        self.solver.reset(self.state_0, world_mask=mask, flags=int(StateFlags(0)))
+        if self.c_engine is None:  # the C path starts every control step's solve cold anyway
+            self.solver.reset(self.state_0, world_mask=mask, flags=int(StateFlags(0)))
         self._eval_fk(mask[: self.num_worlds])
 
     def refresh_kinematics(self) -> None:

@@ -130,7 +130,7 @@ class TrackingEnv:
 
         self._graph = None
         self.reset()
-        if cfg.sim.use_graph:
+        if cfg.sim.use_graph and self.art.capturable:
             state = self._save_episode_state()
             self._step_kernels()  # warm-up outside capture: compiles kernels, lets the solver allocate
             with wp.ScopedCapture(device=dev) as capture:
