@@ -65,13 +65,18 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--steps", type=int, default=None)
     parser.add_argument("--motions", nargs="*", help="motion sources (default: the embedded clips)")
     parser.add_argument("--no-compile", action="store_true", help="skip the torch.compile comparison")
+    parser.add_argument(
+        "--physics", default="auto", choices=("auto", "mujoco_warp", "mujoco_c"), help="engine (default auto)"
+    )
     args = parser.parse_args(argv)
     gpu = args.device.startswith("cuda")
     sizes = args.envs or ([1024, 4096, 16384] if gpu else [16])
     steps = args.steps or (100 if gpu else 20)
     motions = load_motions(args.motions, device=args.device, progress=False)
     for n in sizes:
-        env = TrackingEnv(EnvConfig(num_envs=n, check_actions=False), motions, args.device)
+        cfg = EnvConfig(num_envs=n, check_actions=False)
+        cfg.sim.physics = args.physics
+        env = TrackingEnv(cfg, motions, args.device)
         actions = torch.empty(n, sk.NUM_DOFS, device=env.torch_device)
 
         def step(env=env, actions=actions):
@@ -79,7 +84,13 @@ def main(argv: list[str] | None = None) -> None:
             env.step(actions)
 
         sec = timed(step, steps, args.device, warmup=3)
-        common = {"bench": "env", "device": args.device, "device_name": device_name(args.device), "envs": n}
+        common = {
+            "bench": "env",
+            "device": args.device,
+            "device_name": device_name(args.device),
+            "physics": env.art.physics,
+            "envs": n,
+        }
         emit({**common, "case": "step", "env_steps_per_s": round(n / sec, 1), "ms_per_step": round(sec * 1e3, 3)})
 
         def kernels(env=env):

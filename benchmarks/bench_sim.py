@@ -3,10 +3,12 @@
     python benchmarks/bench_sim.py                 # CPU: N = 1, 16, 64; GPU: N = 1024, 4096, 16384
     python benchmarks/bench_sim.py --worlds 256 --steps 50
 
-One JSON line per case. ``impl``: ``farm_warp`` (HumanoidWorlds: PD kernels + Newton +
-SolverMuJoCo, graph-captured), ``mujoco_warp`` (put_model/put_data of the same MJCF, same
-solver options and contact gap, ``mjw.step`` x substeps in one graph). ``overhead`` =
-raw / ours - 1: the cost of our wrapper. A ``pd_variant`` line per PD mode records
+One JSON line per case and engine (``physics``, ``--physics``; default both on a CPU).
+``impl``: ``farm_warp`` (HumanoidWorlds: PD kernels + Newton + SolverMuJoCo, graph-captured on
+MuJoCo Warp), and the same engine bare: ``mujoco_warp`` (put_model/put_data of the same MJCF,
+same solver options and contact gap, ``mjw.step`` x substeps in one graph) or ``mujoco_c``
+(``mujoco.rollout`` of Newton's converted model, x substeps, one MjData per thread).
+``overhead`` = raw / ours - 1: the cost of our wrapper. A ``pd_variant`` line per PD mode records
 stability (2 s at rest with the paper's gains) for the PD section of docs/recipe.md.
 """
 
@@ -71,8 +73,35 @@ def bench_raw(n: int, device: str, steps: int, cfg: SimConfig, reference: Humano
     return n / sec
 
 
+def bench_raw_c(n: int, steps: int, worlds: HumanoidWorlds) -> float:
+    """Bare mujoco.rollout on the model and threads ``worlds`` uses: the C engine's own speed."""
+    import mujoco
+    from mujoco import rollout
+
+    engine = worlds.c_engine
+    m, k = engine.mj_model, worlds.config.substeps
+    d = mujoco.MjData(m)
+    d.qpos[2], d.qpos[3] = standing_height(), 1.0
+    mujoco.mj_forward(m, d)
+    full = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
+    state0 = np.zeros((n, mujoco.mj_stateSize(m, full)))
+    for i in range(n):  # setup only, outside the timing
+        mujoco.mj_getState(m, d, state0[i], full)
+    ctrl = np.random.default_rng(0).uniform(-0.05 * math.pi, 0.05 * math.pi, (n, k, m.nu))
+    out = np.zeros((n, k, state0.shape[1]))
+    sensors = np.zeros((n, k, 0))
+    datas = [mujoco.MjData(m) for _ in range(engine.threads)]
+    with rollout.Rollout(nthread=0 if engine.threads == 1 else engine.threads) as pool:
+
+        def control_step():
+            pool.rollout([m] * n, datas, state0, ctrl, skip_checks=True, nstep=k, state=out, sensordata=sensors)
+
+        sec = timed(control_step, steps, "cpu", warmup=3)
+    return n / sec
+
+
 def pd_variant(mode: str, device: str) -> dict:
-    worlds = HumanoidWorlds(1, device, SimConfig(pd_mode=mode))
+    worlds = HumanoidWorlds(1, device, SimConfig(pd_mode=mode, physics="mujoco_warp"))
     z0 = float(worlds.root_pos[0, 2])
     heights = []
     for _ in range(60):  # 2 s
@@ -109,6 +138,7 @@ def bench_contacts(n: int, device: str, steps: int, buffers: tuple[int, int], po
         max_episode_steps=10**9,
     )
     cfg.sim.nconmax, cfg.sim.njmax = buffers
+    cfg.sim.physics = "mujoco_warp"  # MuJoCo Warp's contact buffers
     env = TrackingEnv(cfg, lib, device)
     env.reset(clips=torch.arange(n, device=env.torch_device) % lib.num_clips)
     actions = torch.zeros(n, 69, device=env.torch_device)
@@ -132,7 +162,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--device", default=default_device())
     parser.add_argument("--worlds", type=int, nargs="*", help="world counts (default depends on the device)")
     parser.add_argument("--steps", type=int, default=None, help="timed control steps per case")
-    parser.add_argument("--no-raw", action="store_true", help="skip the plain MuJoCo Warp comparison")
+    parser.add_argument("--no-raw", action="store_true", help="skip the bare engine comparison")
+    parser.add_argument(
+        "--physics",
+        nargs="*",
+        choices=("mujoco_warp", "mujoco_c"),
+        help="engines (default: mujoco_warp on a GPU, both on a CPU)",
+    )
+    parser.add_argument("--threads", type=int, default=0, help="mujoco_c: threads (default 0: every core)")
     parser.add_argument(
         "--contact-buffers",
         nargs="*",
@@ -151,34 +188,42 @@ def main(argv: list[str] | None = None) -> None:
     gpu = args.device.startswith("cuda")
     worlds = args.worlds or ([1024, 4096, 16384] if gpu else [1, 16, 64])
     steps = args.steps or (200 if gpu else 30)
-    cfg = SimConfig()
+    engines = args.physics or (["mujoco_warp"] if gpu else ["mujoco_warp", "mujoco_c"])
     for mode in ("implicit", "explicit"):
         emit(pd_variant(mode, args.device))
-    for n in worlds:
-        ours = bench_ours(n, args.device, steps, cfg)
-        record = {
-            "bench": "sim",
-            "impl": "farm_warp",
-            "device": args.device,
-            "device_name": device_name(args.device),
-            "worlds": n,
-            "env_steps_per_s": round(ours, 1),
-            "physics_steps_per_s": round(ours * cfg.substeps, 1),
-        }
-        if not args.no_raw:
-            ref = HumanoidWorlds(1, args.device, SimConfig(use_graph=False))
-            raw = bench_raw(n, args.device, steps, cfg, ref)
-            emit(
-                {
-                    **record,
-                    "impl": "mujoco_warp",
-                    "env_steps_per_s": round(raw, 1),
-                    "physics_steps_per_s": round(raw * cfg.substeps, 1),
-                }
-            )
-            record["ratio_ours_over_raw"] = round(ours / raw, 3)
-            record["overhead"] = round(raw / ours - 1.0, 3)
-        emit(record)
+    for physics in engines:
+        cfg = SimConfig(physics=physics, cpu_threads=args.threads)
+        for n in worlds:
+            ours = bench_ours(n, args.device, steps, cfg)
+            record = {
+                "bench": "sim",
+                "impl": "farm_warp",
+                "physics": physics,
+                "device": args.device,
+                "device_name": device_name(args.device),
+                "worlds": n,
+                "env_steps_per_s": round(ours, 1),
+                "physics_steps_per_s": round(ours * cfg.substeps, 1),
+            }
+            if physics == "mujoco_c":
+                record["threads"] = HumanoidWorlds(1, "cpu", cfg).c_engine.threads
+            if not args.no_raw:
+                if physics == "mujoco_c":
+                    raw = bench_raw_c(n, steps, HumanoidWorlds(1, "cpu", cfg))
+                else:
+                    ref = HumanoidWorlds(1, args.device, SimConfig(use_graph=False, physics=physics))
+                    raw = bench_raw(n, args.device, steps, cfg, ref)
+                emit(
+                    {
+                        **record,
+                        "impl": physics,
+                        "env_steps_per_s": round(raw, 1),
+                        "physics_steps_per_s": round(raw * cfg.substeps, 1),
+                    }
+                )
+                record["ratio_ours_over_raw"] = round(ours / raw, 3)
+                record["overhead"] = round(raw / ours - 1.0, 3)
+            emit(record)
 
 
 if __name__ == "__main__":

@@ -106,10 +106,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--perturb-repeats", type=positive_int, default=8, help="seeds per weight scale")
     p.add_argument("--device", default=None)
+    p.add_argument("--physics", choices=("auto", "mujoco_warp", "mujoco_c"), help="engine (default: the checkpoint's)")
     args = p.parse_args(argv)
     device = args.device or default_device()
     ckpt = load_checkpoint(args.checkpoint)
     cfg = checkpoint_config(ckpt)
+    if args.physics:
+        cfg.env.sim.physics = args.physics
     policy = policy_from_checkpoint(ckpt, device)
     motions = load_motions(args.motions or ckpt.get("motion_specs") or None, device=device, progress=False)
     if args.clips:
@@ -122,6 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     }
 
     evaluator = ClipEvaluator(motions, device, cfg.env)
+    common["physics"] = evaluator.env.art.physics
     full = evaluator.run(policy, speed=args.speed)
     failed = [i for i, r in enumerate(full) if not r.success]
     emit({**common, "case": "from_first_frame", "failed": len(failed), **_shares(full)})

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from farm_warp.motion.clip import MotionFileError
-from farm_warp.utils.cli import Parser, positive_float
+from farm_warp.utils.cli import Parser, add_physics_flag, positive_float
 
 
 def cmd_import(args) -> int:
@@ -77,7 +77,10 @@ def plausibility(library, args):
     from farm_warp.training.presets import make_config
 
     cfg = PlausibilityConfig(min_hold_s=args.min_hold)
-    return check_clips(library, make_config("base", "fast").env, args.device or "cpu", cfg, progress=not args.quiet)
+    env = make_config("base", "fast").env
+    if args.physics:
+        env.sim.physics = args.physics
+    return check_clips(library, env, args.device or "cpu", cfg, progress=not args.quiet)
 
 
 def drop_implausible(library, args):
@@ -173,6 +176,7 @@ def plausible_flags(p: argparse.ArgumentParser) -> None:
         help="the PD replay of a plausible clip keeps the reference at least S seconds from any start (default 0.3)",
     )
     p.add_argument("--device", help="device of the plausibility replay (default: cpu)")
+    add_physics_flag(p, "auto")
 
 
 def build_parser() -> argparse.ArgumentParser:

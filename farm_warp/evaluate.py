@@ -22,13 +22,14 @@ its active experts, reference as a ghost); with --video DIR, the same as a GIF r
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
 
 from farm_warp.motion.clip import MotionFileError
 from farm_warp.training.checkpoint import CheckpointError
-from farm_warp.utils.cli import Parser, positive_float, positive_int
+from farm_warp.utils.cli import Parser, add_physics_flag, positive_float, positive_int
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -73,6 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
         "evaluation: nothing is overwritten unless --out names it)",
     )
     p.add_argument("--device", help="cpu, cuda or cuda:N (default: cuda if present, else cpu)")
+    add_physics_flag(p, "the checkpoint's; another engine than training's is a sim2sim check")
     p.add_argument("--max-envs", type=positive_int, default=1024, help="clips evaluated in parallel (default 1024)")
     p.add_argument(
         "--plot-clips",
@@ -172,14 +174,17 @@ def run(args) -> int:
     out_dir = Path(args.out) if args.out else unused_dir(Path("eval"))
     if not args.out:
         print(f"tables, per-clip CSVs and plots go to {out_dir}/ (--out chooses)", file=sys.stderr)
-    results, summaries = {}, {}
+    results, summaries, engines = {}, {}, {}
     policies = []
     for ckpt in ckpts:  # every checkpoint is checked before the (long) evaluation starts
         if ckpt.get("action_dim", sk.NUM_DOFS) != sk.NUM_DOFS:
             raise CheckpointError(
                 ckpt["path"], f"controls {ckpt['action_dim']} joints, this humanoid has {sk.NUM_DOFS}"
             )
-        policies.append((checkpoint_config(ckpt), policy_from_checkpoint(ckpt, device)))
+        cfg = checkpoint_config(ckpt)
+        if args.physics:
+            cfg.env.sim = dataclasses.replace(cfg.env.sim, physics=args.physics)
+        policies.append((cfg, policy_from_checkpoint(ckpt, device)))
     for label, ckpt, (cfg, policy) in zip(labels, ckpts, policies, strict=True):
         try:
             with announce_build(f"{min(motions.num_clips, args.max_envs)} evaluation envs", device, enabled=progress):
@@ -188,6 +193,7 @@ def run(args) -> int:
         except ObservationMismatch as e:
             raise CheckpointError(ckpt["path"], str(e)) from None
         results[label], summaries[label] = out, report.summarize(out, split_of)
+        engines[label] = evaluator.env.art.physics
 
     out_dir.mkdir(parents=True, exist_ok=True)
     table = report.markdown_table(summaries, args.speed)
@@ -198,6 +204,7 @@ def run(args) -> int:
         "checkpoints": dict(zip(labels, args.checkpoint, strict=True)),
         "motions": specs,
         "datasets": motions.datasets,
+        "physics": engines,
         "results": summaries,
     }
     if len(labels) == 2:

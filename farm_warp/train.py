@@ -34,17 +34,17 @@ from farm_warp.motion.clip import MotionFileError
 from farm_warp.policy.config import MoEVariant
 from farm_warp.training.checkpoint import CheckpointError
 from farm_warp.training.presets import PRESETS
-from farm_warp.utils.cli import Parser, fraction, non_negative_int, positive_float, positive_int
+from farm_warp.utils.cli import Parser, add_physics_flag, fraction, non_negative_int, positive_float, positive_int
 from farm_warp.utils.progress import announce_build
 
 VARIANTS = MoEVariant.__args__  # type: ignore[attr-defined]
 # Flags that choose a run's config. The parser leaves them None, so that a flag given can be told
 # from one left out: a run from a checkpoint refuses what its config would override. DEFAULTS
 # fills in the rest after parsing.
-CONFIG_FLAGS = ("stage", "preset", "variant", "terrain", "seed", "bf16", "speed")
+CONFIG_FLAGS = ("stage", "preset", "variant", "terrain", "seed", "bf16", "speed", "physics")
 DEFAULTS = {"stage": "base", "seed": 0, "variant": "res_moe", "speed": 1.25, "bf16": False}
 # What --stage mine uses (argparse dests); it refuses any other flag.
-MINING_FLAGS = ("stage", "base_checkpoint", "motions", "clips", "split", "speed", "device", "out", "quiet")
+MINING_FLAGS = ("stage", "base_checkpoint", "motions", "clips", "split", "speed", "device", "physics", "out", "quiet")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -72,6 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(or mine) on its training clips; its validation clips are evaluated beside training",
     )
     p.add_argument("--device", help="cpu, cuda or cuda:N (default: cuda if present, else cpu)")
+    add_physics_flag(p, "auto; --resume and --init-from: the run's")
     p.add_argument(
         "--preset",
         choices=PRESETS,
@@ -246,7 +247,7 @@ def run_mining(args, dist, device: str, out: Path, progress: bool) -> int:
     motions = load_motions(args.motions or ckpt.get("motion_specs") or None, device=device, progress=progress)
     motions, _ = choose_clips(motions, args.clips, args.split)
     path = out / "mined_clips.json"
-    report = mine(ckpt, motions, device, path, speed=args.speed, progress=progress)
+    report = mine(ckpt, motions, device, path, speed=args.speed, progress=progress, physics=args.physics)
     print(
         f"{len(report['clips'])} of {motions.num_clips} clips fail at {args.speed:g}x "
         f"(global MPJPE > {report['threshold_m']} m): wrote {path}"
@@ -276,6 +277,8 @@ def run_config(args, device: str, out: Path):
                 set_seed(cfg, args.seed)
             if args.bf16:
                 cfg.ppo.bf16 = True
+            if args.physics:  # e.g. a GPU policy trained on on MuJoCo's C engine
+                cfg.env.sim.physics = args.physics
             if args.num_envs:  # new episodes anyway: any count, same minibatch size
                 set_num_envs(cfg, args.num_envs)
         if args.iterations:
@@ -307,6 +310,8 @@ def run_config(args, device: str, out: Path):
         )
         if base_cfg is not None:  # the experts copy the base's transformer: its sizes, whatever the preset
             cfg.policy = dataclasses.replace(base_cfg.policy, moe=cfg.policy.moe)
+        if args.physics:
+            cfg.env.sim.physics = args.physics
         specs = args.motions or (base or {}).get("motion_specs") or None
     if args.base_checkpoint and cfg.stage == "base":
         raise ValueError(
@@ -405,8 +410,9 @@ def refuse_ignored_config_flags(args, cfg, where: str, exact: bool) -> None:
         "terrain": cfg.env.terrain.kind,
         "seed": cfg.seed,
         "bf16": cfg.ppo.bf16,
+        "physics": cfg.env.sim.physics,
     }
-    applied = () if exact else ("seed", "bf16")  # --init-from starts new episodes: these still apply
+    applied = () if exact else ("seed", "bf16", "physics")  # --init-from starts new episodes: these still apply
     for name, value in taken.items():
         given = getattr(args, name)
         if name not in args.given_flags or given == value or name in applied:
@@ -414,7 +420,7 @@ def refuse_ignored_config_flags(args, cfg, where: str, exact: bool) -> None:
         how = (
             "--resume continues it exactly in its own config"
             if exact
-            else "--init-from starts a new run in its config (--seed and --bf16 still apply)"
+            else "--init-from starts a new run in its config (--seed, --bf16 and --physics still apply)"
         )
         flag = "--bf16" if name == "bf16" else f"--{name} {given}"
         hint = (

@@ -10,6 +10,7 @@ from farm_warp.articulation import HumanoidWorlds, SimConfig
 from farm_warp.motion.fk import forward_kinematics
 
 THREE_SECONDS = 90  # control steps at 30 Hz
+PHYSICS = ["mujoco_warp", "mujoco_c"]  # MuJoCo Warp (the GPU path) and MuJoCo's C engine (the CPU default)
 
 
 def _run(worlds: HumanoidWorlds, steps: int) -> torch.Tensor:
@@ -20,8 +21,9 @@ def _run(worlds: HumanoidWorlds, steps: int) -> torch.Tensor:
     return torch.stack(heights)
 
 
-def test_pd_holds_the_zero_pose_upright_for_three_seconds():
-    worlds = HumanoidWorlds(2, "cpu")
+@pytest.mark.parametrize("physics", PHYSICS)
+def test_pd_holds_the_zero_pose_upright_for_three_seconds(physics):
+    worlds = HumanoidWorlds(2, "cpu", SimConfig(physics=physics))
     z0 = worlds.root_pos[:, 2].clone()
     z = _run(worlds, THREE_SECONDS)
     assert torch.isfinite(z).all()
@@ -57,9 +59,10 @@ def _snapshot(worlds: HumanoidWorlds, idx: list[int]) -> list[torch.Tensor]:
     ]
 
 
-def test_resetting_a_subset_leaves_the_other_worlds_bit_identical():
-    a = HumanoidWorlds(3, "cpu")
-    b = HumanoidWorlds(3, "cpu")
+@pytest.mark.parametrize("physics", PHYSICS)
+def test_resetting_a_subset_leaves_the_other_worlds_bit_identical(physics):
+    a = HumanoidWorlds(3, "cpu", SimConfig(physics=physics))
+    b = HumanoidWorlds(3, "cpu", SimConfig(physics=physics))
     q = torch.full((1, sk.NUM_DOFS), 0.1)
     for step in range(12):
         actions = _random_actions(step, 3)
@@ -80,8 +83,9 @@ def test_resetting_a_subset_leaves_the_other_worlds_bit_identical():
     assert not torch.equal(a.body_pos[1], b.body_pos[1])
 
 
-def test_reset_applies_forward_kinematics_and_velocities():
-    worlds = HumanoidWorlds(2, "cpu")
+@pytest.mark.parametrize("physics", PHYSICS)
+def test_reset_applies_forward_kinematics_and_velocities(physics):
+    worlds = HumanoidWorlds(2, "cpu", SimConfig(physics=physics))
     g = torch.Generator().manual_seed(3)
     q = torch.rand(2, sk.NUM_DOFS, generator=g) - 0.5
     root_quat = torch.nn.functional.normalize(torch.randn(2, 4, generator=g), dim=-1)
@@ -100,8 +104,9 @@ def test_reset_applies_forward_kinematics_and_velocities():
     assert torch.equal(worlds.joint_qd, qd)
 
 
-def test_torch_views_share_memory_with_warp():
-    worlds = HumanoidWorlds(2, "cpu", SimConfig(use_graph=False))
+@pytest.mark.parametrize("physics", PHYSICS)
+def test_torch_views_share_memory_with_warp(physics):
+    worlds = HumanoidWorlds(2, "cpu", SimConfig(use_graph=False, physics=physics))
     worlds.joint_q[1, 4] = 0.25
     assert worlds.state_0.joint_q.numpy()[76 + 7 + 4] == np.float32(0.25)
     worlds.actions[0, 2] = 0.5
@@ -129,8 +134,9 @@ def test_bad_arguments_raise_clear_errors():
         worlds.reset(torch.tensor([0]), torch.zeros(2, 3), torch.tensor([[0, 0, 0, 1.0]]), torch.zeros(1, 69))
 
 
-def test_nan_actions_hold_targets_and_never_reach_the_solver():
-    worlds = HumanoidWorlds(2, "cpu")
+@pytest.mark.parametrize("physics", PHYSICS)
+def test_nan_actions_hold_targets_and_never_reach_the_solver(physics):
+    worlds = HumanoidWorlds(2, "cpu", SimConfig(physics=physics))
     actions = torch.zeros(2, sk.NUM_DOFS)
     actions[1, :] = float("nan")
     for _ in range(10):

@@ -35,6 +35,7 @@ def test_lying_on_the_ground_fits_the_training_buffers(embedded_library):
     """The getup, roll and crawl clips lie on the ground: replayed there, no buffer overflows."""
     lib = embedded_library.select(["getup_faceup", "getup_facedown", "roll", "crawl"])
     cfg = EnvConfig(num_envs=16, residual_actions=True, termination_distance=None, auto_reset=False, fixed_speed=1.0)
+    cfg.sim.physics = "mujoco_warp"  # MuJoCo Warp's fixed buffers (the GPU path)
     env = TrackingEnv(cfg, lib, "cpu")
     times = torch.tensor([0.0, 0.5, 1.0, 1.5]).repeat_interleave(4)
     env.reset(
@@ -53,6 +54,7 @@ def test_a_crumpled_fall_fits_the_evaluation_buffers(embedded_library):
     in one world, first above training's 256 at step 44."""
     n = 16
     cfg = evaluation_env_config(EnvConfig(), num_envs=n, speed=1.0)
+    cfg.sim.physics = "mujoco_warp"
     env = TrackingEnv(cfg, embedded_library, "cpu")
     env.reset(clips=torch.arange(n) % embedded_library.num_clips)
     g = torch.Generator().manual_seed(0)

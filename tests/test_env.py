@@ -27,9 +27,14 @@ def _ground(env):
     return lambda x, y: torch.as_tensor(env.terrain.height(x.numpy(), y.numpy()), dtype=torch.float32)
 
 
+PHYSICS = ["mujoco_warp", "mujoco_c"]  # the kernels read the state either engine leaves
+
+
+@pytest.mark.parametrize("physics", PHYSICS)
 @pytest.mark.parametrize("terrain", ["flat", "rough"])
-def test_observations_match_the_torch_reference(embedded_library, terrain):
+def test_observations_match_the_torch_reference(embedded_library, terrain, physics):
     cfg = EnvConfig(num_envs=4, terrain=TerrainConfig(kind=terrain), seed=1)
+    cfg.sim.physics = physics
     env = TrackingEnv(cfg, embedded_library, "cpu")
     for s in range(6):
         obs, *_ = env.step(_random_actions(4, s))
@@ -51,8 +56,11 @@ def test_observations_match_the_torch_reference(embedded_library, terrain):
         assert env.terrain.heights.max() > 0.05
 
 
-def test_reward_and_metrics_match_the_torch_reference(embedded_library):
-    env = TrackingEnv(EnvConfig(num_envs=5, seed=2, termination_distance=None), embedded_library, "cpu")
+@pytest.mark.parametrize("physics", PHYSICS)
+def test_reward_and_metrics_match_the_torch_reference(embedded_library, physics):
+    cfg = EnvConfig(num_envs=5, seed=2, termination_distance=None)
+    cfg.sim.physics = physics
+    env = TrackingEnv(cfg, embedded_library, "cpu")
     for s in range(8):
         env.step(_random_actions(5, 100 + s))
     reward, terminated, truncated, info = env.measure()

@@ -143,7 +143,7 @@ def test_explicit_pd_applies_the_same_torques_on_both_engines():
 
 
 def test_c_engine_is_refused_by_name_where_it_cannot_run():
-    with pytest.raises(ValueError, match="physics must be one of mujoco_warp, mujoco_c"):
+    with pytest.raises(ValueError, match="physics must be one of auto, mujoco_warp, mujoco_c"):
         SimConfig(physics="bullet").validate()
     with pytest.raises(ValueError, match="cpu_threads"):
         SimConfig(cpu_threads=-1).validate()

@@ -57,13 +57,16 @@ def test_training_makes_the_evaluation_survive_longer(embedded_library, tmp_path
 
 
 @pytest.mark.parametrize(
-    "average,bins", [(0.0, False), (0.5, False), (0.0, True)], ids=["raw-weights", "averaged-weights", "bins-sampled"]
+    "average,bins,physics",
+    [(0.0, False, "mujoco_warp"), (0.0, False, "mujoco_c"), (0.5, False, "auto"), (0.0, True, "auto")],
+    ids=["raw-weights-mujoco-warp", "raw-weights-mujoco-c", "averaged-weights", "bins-sampled"],
 )
-def test_resume_continues_exactly(embedded_library, tmp_path, average, bins):
+def test_resume_continues_exactly(embedded_library, tmp_path, average, bins, physics):
     motions = embedded_library.select(["walk", "kick", "jump"])
 
     def tiny(iterations):
         cfg = _tiny(iterations=iterations)
+        cfg.env.sim.physics = physics
         cfg.weight_average_decay = average
         cfg.env.start_bins.enabled = bins
         if bins:  # and sampled passes, cut mid-schedule: the final pass of a segment changes nothing

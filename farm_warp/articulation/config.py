@@ -6,17 +6,28 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-Physics = Literal["mujoco_warp", "mujoco_c"]
-PHYSICS: tuple[str, ...] = ("mujoco_warp", "mujoco_c")
+Physics = Literal["auto", "mujoco_warp", "mujoco_c"]
+PHYSICS: tuple[str, ...] = ("auto", "mujoco_warp", "mujoco_c")
+
+
+def resolve_physics(physics: str, on_cuda: bool) -> str:
+    """``auto``: MuJoCo Warp on a GPU, MuJoCo's C engine on a CPU (the same trajectories to
+    1e-4 m, docs/results.md, and 30-70x faster there)."""
+    if physics not in PHYSICS:
+        raise ValueError(f"SimConfig.physics must be one of {', '.join(PHYSICS)}, got {physics!r}")
+    if physics == "auto":
+        return "mujoco_warp" if on_cuda else "mujoco_c"
+    return physics
 
 
 @dataclass
 class SimConfig:
     """Physics and PD settings. Defaults: 30 Hz control, 120 Hz physics, MuJoCo Warp."""
 
-    # The engine that steps the worlds: MuJoCo Warp (Warp kernels, cuda or cpu), or MuJoCo's C
-    # engine (cpu only: Newton's converted model, many worlds across threads, articulation/mujoco_c.py).
-    physics: Physics = "mujoco_warp"
+    # The engine that steps the worlds: MuJoCo Warp (Warp kernels, cuda or cpu), MuJoCo's C engine
+    # (cpu only: Newton's converted model, many worlds across threads, articulation/mujoco_c.py),
+    # or auto: MuJoCo Warp on cuda, the C engine on cpu.
+    physics: Physics = "auto"
     cpu_threads: int = 0  # mujoco_c: threads that step the worlds (0: every core this process may use)
     control_hz: float = 30.0
     substeps: int = 4  # physics steps per control step (120 Hz); must be even (state double-buffering)
@@ -55,8 +66,7 @@ class SimConfig:
             raise ValueError(f"SimConfig.control_hz must be positive, got {self.control_hz}")
         if self.pd_mode not in ("implicit", "explicit"):
             raise ValueError(f"SimConfig.pd_mode must be 'implicit' or 'explicit', got {self.pd_mode!r}")
-        if self.physics not in PHYSICS:
-            raise ValueError(f"SimConfig.physics must be one of {', '.join(PHYSICS)}, got {self.physics!r}")
+        resolve_physics(self.physics, False)
         if self.cpu_threads < 0:
             raise ValueError(f"SimConfig.cpu_threads must be >= 0 (0: every core), got {self.cpu_threads}")
         if self.gain_scale < 0:

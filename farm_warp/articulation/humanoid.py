@@ -19,7 +19,7 @@ import torch
 import warp as wp
 
 from farm_warp import skeleton as sk
-from farm_warp.articulation.config import SimConfig
+from farm_warp.articulation.config import SimConfig, resolve_physics
 from farm_warp.assets import asset_dir
 from farm_warp.kernels import pd as pd_kernels
 from farm_warp.kernels import state as state_kernels
@@ -120,7 +120,7 @@ class HumanoidWorlds:
         if model.joint_coord_count != n * COORDS_PER_WORLD or model.body_count != n * sk.NUM_BODIES:
             raise RuntimeError("unexpected Newton model layout: worlds are not contiguous")
 
-        self.physics = config.physics
+        self.physics = resolve_physics(config.physics, self.device.is_cuda)
         if self.physics == "mujoco_c" and self.device.is_cuda:
             raise ValueError(
                 f"SimConfig.physics 'mujoco_c' (MuJoCo's C engine) runs on the CPU only; on {self.device} "

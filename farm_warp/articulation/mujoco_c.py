@@ -38,6 +38,9 @@ class MuJoCoCStepper:
         self._mujoco = mujoco
         m = self.mj_model = mj_model
         m.opt.timestep = physics_dt
+        # MuJoCo Warp raises the solver tolerance to 1e-6 for float32 (its io.put_model); the
+        # same here, so that both engines stop their constraint solves at the same point.
+        m.opt.tolerance = max(m.opt.tolerance, 1e-6)
         full = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
         self.nstate = mujoco.mj_stateSize(m, full)
         if self.nstate != 1 + m.nq + m.nv:  # activations, history or plugin state would need moving too

@@ -21,11 +21,15 @@ def mine(
     speed: float = 1.25,
     threshold: float = FAIL_MPJPE,
     progress: bool = True,
+    physics: str | None = None,
 ) -> dict:
     """Run the base policy deterministically on every clip at ``speed``; a clip is mined when its
-    global MPJPE exceeds ``threshold`` at any frame. Writes and returns the clip list."""
+    global MPJPE exceeds ``threshold`` at any frame. Writes and returns the clip list.
+    ``physics``: the engine (SimConfig.physics; default the checkpoint's)."""
     policy = policy_from_checkpoint(ckpt, device)
     cfg = checkpoint_config(ckpt)
+    if physics:
+        cfg.env.sim.physics = physics
     return mine_with_policy(
         policy, cfg.env, motions, device, out_path, speed, threshold, progress, source=ckpt.get("path")
     )

@@ -49,3 +49,17 @@ def fraction(text: str) -> float:
     if value > 1:
         raise argparse.ArgumentTypeError(f"must lie in (0, 1], got {text}")
     return value
+
+
+PHYSICS_CHOICES = ("auto", "mujoco_warp", "mujoco_c")  # articulation/config.py's PHYSICS, without its imports
+
+
+def add_physics_flag(p: argparse.ArgumentParser, default: str) -> None:
+    """--physics: the engine that steps the worlds (``default`` says what applies without it)."""
+    p.add_argument(
+        "--physics",
+        choices=PHYSICS_CHOICES,
+        help="the engine that steps the simulation: mujoco_warp (MuJoCo Warp, cuda or cpu), mujoco_c "
+        "(MuJoCo's C engine, cpu only, many times faster there), auto (mujoco_warp on cuda, mujoco_c "
+        f"on cpu) (default: {default})",
+    )
