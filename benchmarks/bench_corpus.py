@@ -49,6 +49,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--full-every", type=int, default=5)
     p.add_argument("--bf16", action="store_true")
     p.add_argument(
+        "--physics", default="auto", choices=("auto", "mujoco_warp", "mujoco_c"), help="engine (default auto)"
+    )
+    p.add_argument(
         "--skip-full", action="store_true", help="stop after the sampled pass (a CPU's full pass takes long)"
     )
     args = p.parse_args(argv)
@@ -58,11 +61,13 @@ def main(argv: list[str] | None = None) -> int:
     cfg.evaluation.every = args.eval_every
     cfg.evaluation.sample_clips = args.sample_clips
     cfg.evaluation.full_every = args.full_every
+    cfg.env.sim.physics = args.physics
     record = {
         "bench": "corpus",
         "device": args.device,
         "device_name": device_name(args.device),
         "preset": args.preset,
+        "physics": args.physics,
         "envs": cfg.env.num_envs,
         "train_clips": train.num_clips,
         "validation_clips": validation.num_clips if validation is not None else 0,

@@ -243,6 +243,9 @@ def main(argv: list[str] | None = None) -> None:
         help="add the update's top CUDA kernels by GPU time (torch.profiler) to each line",
     )
     parser.add_argument("--motions", nargs="*")
+    parser.add_argument(
+        "--physics", default="auto", choices=("auto", "mujoco_warp", "mujoco_c"), help="engine (default auto)"
+    )
     parser.add_argument("--distributed", action="store_true", help="data-parallel scaling over --gpus")
     parser.add_argument("--gpus", type=int, nargs="*", default=[1, 2], help="GPU counts for --distributed")
     parser.add_argument("--rank-worker", action="store_true", help=argparse.SUPPRESS)  # one torchrun rank
@@ -285,6 +288,7 @@ def run_cases(
     gpu = args.device.startswith("cuda")
     base_cfg = make_config("base", preset, num_envs=envs)
     base_cfg.evaluation.every = 0
+    base_cfg.env.sim.physics = args.physics
     base_trainer = Trainer(base_cfg, motions, args.device, tmp / "base", progress=False)
     base_trainer.save()
     base_ckpt = load_checkpoint(tmp / "base")
@@ -296,6 +300,7 @@ def run_cases(
                 continue  # new row counts every minibatch: TrainConfig refuses to compile them
             cfg = make_config(stage, preset, num_envs=envs, bf16=precision == "bf16")
             cfg.evaluation.every = 0  # throughput only
+            cfg.env.sim.physics = args.physics
             cfg.ppo.compile = compiled
             if recipe is not None:
                 cfg.ppo.epochs, cfg.ppo.minibatches = recipe
@@ -315,6 +320,7 @@ def run_cases(
                 "device_name": device_name(args.device),
                 "policy": "FC tracker (base)" if stage == "base" else "FARM residual MoE",
                 "preset": preset,
+                "physics": trainer.env.art.physics,
                 "envs": envs,
                 "precision": precision,
                 "moe_execution": execution,
