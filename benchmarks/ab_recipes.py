@@ -28,7 +28,7 @@ from pathlib import Path
 
 from farm_warp import train as train_cli
 from farm_warp.training.presets import PRESETS
-from farm_warp.utils.cli import positive_float
+from farm_warp.utils.cli import Parser, positive_float
 
 
 @dataclass
@@ -141,7 +141,7 @@ def report(out: Path, recipes: list[Recipe] | None, seeds: list[int] | None) -> 
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--recipe", nargs="+", default=["fast"], metavar="NAME=PRESET[,KEY=VALUE...]")
     p.add_argument("--seeds", nargs="+", type=int, default=[0])
     p.add_argument("--minutes", type=positive_float, default=6.0, help="training minutes per run (default 6)")

@@ -29,11 +29,11 @@ from farm_warp.training.monitor import summary_values  # noqa: E402
 from farm_warp.training.presets import PRESETS, make_config  # noqa: E402
 from farm_warp.training.runner import Trainer  # noqa: E402
 from farm_warp.training.weight_average import WeightAverage  # noqa: E402
-from farm_warp.utils.cli import non_negative_int, positive_int  # noqa: E402
+from farm_warp.utils.cli import Parser, non_negative_int, positive_int  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument(
         "--motions", nargs="+", metavar="SPEC", help="motion specs as for farm_warp.train (default: embedded)"
     )

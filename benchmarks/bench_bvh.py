@@ -32,6 +32,7 @@ from farm_warp.motion import bvh_rigs
 from farm_warp.motion.bvh import read_bvh
 from farm_warp.motion.fk import lowest_point
 from farm_warp.motion.sources import find_motion_files, import_motions
+from farm_warp.utils.cli import Parser
 
 REPO = Path(__file__).resolve().parents[1]
 GROUPS = br.JOINT_GROUPS
@@ -127,7 +128,7 @@ def bench(folder: Path, with_errors: bool) -> dict:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("folders", nargs="*", help="BVH folders (default: the CMU and Bandai sets in ../shared/data)")
     parser.add_argument("--no-errors", action="store_true", help="time the import only")
     args = parser.parse_args()

@@ -27,6 +27,7 @@ from farm_warp.motion.sources import load_motions  # noqa: E402
 from farm_warp.train import choose_clips  # noqa: E402
 from farm_warp.training.presets import make_config  # noqa: E402
 from farm_warp.training.runner import Trainer  # noqa: E402
+from farm_warp.utils.cli import Parser  # noqa: E402
 
 
 def timed_once(fn, device: str) -> float:
@@ -38,7 +39,7 @@ def timed_once(fn, device: str) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--motions", nargs="+", required=True)
     p.add_argument("--split", required=True)
     p.add_argument("--preset", default="wide")

@@ -28,6 +28,7 @@ from common import default_device, device_name, emit, timed  # noqa: E402
 from farm_warp import skeleton as sk  # noqa: E402
 from farm_warp.env import EnvConfig, TrackingEnv  # noqa: E402
 from farm_warp.motion.sources import load_motions  # noqa: E402
+from farm_warp.utils.cli import Parser  # noqa: E402
 
 
 def torch_obs_reward(env: TrackingEnv):
@@ -59,7 +60,7 @@ def torch_obs_reward(env: TrackingEnv):
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--device", default=default_device())
     parser.add_argument("--envs", type=int, nargs="*")
     parser.add_argument("--steps", type=int, default=None)

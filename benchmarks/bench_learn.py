@@ -29,7 +29,7 @@ from common import default_device, device_name, emit  # noqa: E402
 
 from farm_warp import train as train_cli  # noqa: E402
 from farm_warp.training.checkpoint import load_checkpoint  # noqa: E402
-from farm_warp.utils.cli import fraction, positive_float  # noqa: E402
+from farm_warp.utils.cli import Parser, fraction, positive_float  # noqa: E402
 
 
 def summarize(case: str, out: Path, target: float, minutes: float, device: str) -> dict:
@@ -67,7 +67,7 @@ def summarize(case: str, out: Path, target: float, minutes: float, device: str) 
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--case", help="name of the case (JSON field and default run directory)")
     p.add_argument("--target", type=fraction, default=0.9, help="target success rate (default 0.9)")
     p.add_argument("--minutes", type=positive_float, default=20.0, help="training budget in minutes")

@@ -25,6 +25,7 @@ from common import default_device, device_name, emit, timed  # noqa: E402
 from farm_warp import skeleton as sk  # noqa: E402
 from farm_warp.motion.library import FRAME_ARRAYS, ClipInfo, MotionLibrary  # noqa: E402
 from farm_warp.motion.reference import ReferenceSampler  # noqa: E402
+from farm_warp.utils.cli import Parser  # noqa: E402
 
 NOMINAL_TB_S = {"H100 80GB HBM3": 3.35, "H100 PCIe": 2.0, "H100 NVL": 3.9, "H200": 4.8, "A100": 2.0}
 FLOATS_PER_BODY = 3 + 4 + 3 + 3  # position, rotation, linear and angular velocity
@@ -73,7 +74,7 @@ def copy_bandwidth(device: str) -> float:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--device", default=default_device())
     parser.add_argument("--envs", type=int, default=4096)
     parser.add_argument("--frames", type=int, default=15, help="K future frames per env")

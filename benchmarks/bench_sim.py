@@ -28,6 +28,7 @@ from common import default_device, device_name, emit, timed  # noqa: E402
 
 from farm_warp.articulation import HumanoidWorlds, SimConfig, standing_height  # noqa: E402
 from farm_warp.articulation.humanoid import ASSET  # noqa: E402
+from farm_warp.utils.cli import Parser  # noqa: E402
 
 
 def bench_ours(n: int, device: str, steps: int, cfg: SimConfig) -> float:
@@ -158,7 +159,7 @@ def bench_contacts(n: int, device: str, steps: int, buffers: tuple[int, int], po
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--device", default=default_device())
     parser.add_argument("--worlds", type=int, nargs="*", help="world counts (default depends on the device)")
     parser.add_argument("--steps", type=int, default=None, help="timed control steps per case")

@@ -35,6 +35,7 @@ from farm_warp.motion.sources import load_motions  # noqa: E402
 from farm_warp.training.checkpoint import Start, load_checkpoint  # noqa: E402
 from farm_warp.training.presets import make_config  # noqa: E402
 from farm_warp.training.runner import Trainer  # noqa: E402
+from farm_warp.utils.cli import Parser  # noqa: E402
 
 
 def update_flops(trainer: Trainer) -> float:
@@ -207,7 +208,7 @@ def scaling(args, preset: str, envs: int) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--device", default=default_device())
     parser.add_argument(
         "--envs", type=int, nargs="*", default=None, help="env counts (default: 4096 8192 on GPU, 16 on CPU)"

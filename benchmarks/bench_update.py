@@ -40,6 +40,7 @@ from farm_warp.policy.actor_critic import ActorCritic  # noqa: E402
 from farm_warp.ppo import PPO, RolloutStorage  # noqa: E402
 from farm_warp.training.config import TrainConfig  # noqa: E402
 from farm_warp.training.presets import PRESETS, make_config  # noqa: E402
+from farm_warp.utils.cli import Parser  # noqa: E402
 
 H100_SIM_ENV_STEPS_PER_S = 204_000.0  # bench_env.py, full env step, 4096 envs, one H100 (docs/benchmarks.md)
 
@@ -229,9 +230,7 @@ def case_config(args, preset: str, envs: int, stage: str, precision: str, recipe
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = Parser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--device", default=None, help="cuda or cpu (default: cuda where available)")
     parser.add_argument("--preset", nargs="*", default=["paper"], choices=PRESETS)
     parser.add_argument("--envs", nargs="*", type=int, default=[4096])

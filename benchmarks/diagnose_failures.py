@@ -43,7 +43,7 @@ from farm_warp.motion.sources import load_motions  # noqa: E402
 from farm_warp.training.checkpoint import checkpoint_config, load_checkpoint, policy_from_checkpoint  # noqa: E402
 from farm_warp.training.mining import clip_names  # noqa: E402
 from farm_warp.training.monitor import summary_values  # noqa: E402
-from farm_warp.utils.cli import non_negative_int, positive_float, positive_int  # noqa: E402
+from farm_warp.utils.cli import Parser, non_negative_int, positive_float, positive_int  # noqa: E402
 
 
 def _shares(results) -> dict[str, float]:
@@ -71,7 +71,7 @@ def play(evaluator: ClipEvaluator, policy, speed: float, start_frames=None, nois
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--checkpoint", required=True, help="a base or FARM checkpoint (a weights-only file will do)")
     p.add_argument("--motions", nargs="+", metavar="SPEC", help="motion specs (default: the checkpoint's)")
     p.add_argument("--clips", nargs="+", metavar="CLIP", help="only these clips (names, or a JSON clip list)")

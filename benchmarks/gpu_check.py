@@ -26,6 +26,7 @@ from common import emit  # noqa: E402
 from farm_warp.articulation import HumanoidWorlds, SimConfig  # noqa: E402
 from farm_warp.env import EnvConfig, TrackingEnv  # noqa: E402
 from farm_warp.motion.deepmimic import default_library  # noqa: E402
+from farm_warp.utils.cli import Parser  # noqa: E402
 
 
 def check(name):
@@ -154,7 +155,7 @@ def end_to_end(device, lib):
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--device", default="cuda")
     args = parser.parse_args()
     lib = default_library(device="cpu", progress=False)

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from farm_warp.motion.deepmimic import CLIP_NAMES
 from farm_warp.motion.splits import make_split, write_split
+from farm_warp.utils.cli import Parser
 
 HIGH_DYNAMIC = ("spin", "flip", "strike", "ballet")  # kicks and punches: one "strike" family (one of each here)
 DEEPMIMIC = {
@@ -106,7 +107,7 @@ def corpus_families(data: Path) -> tuple[dict[str, str], dict[str, str]]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--data", type=Path, default=Path("../shared/data"))
     p.add_argument("--out", type=Path, default=Path("benchmarks/splits/corpus_v1.json"))
     p.add_argument("--validation-share", type=float, default=0.15)

@@ -27,13 +27,13 @@ from common import device_name, emit  # noqa: E402
 from farm_warp.evaluation.rollout import ClipEvaluator  # noqa: E402
 from farm_warp.motion.sources import load_motions  # noqa: E402
 from farm_warp.training.checkpoint import checkpoint_config, load_checkpoint, policy_from_checkpoint  # noqa: E402
-from farm_warp.utils.cli import positive_float  # noqa: E402
+from farm_warp.utils.cli import Parser, positive_float  # noqa: E402
 
 ENGINES = ("mujoco_warp", "mujoco_c")
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--checkpoint", required=True, help="a base or FARM checkpoint (a weights-only file will do)")
     p.add_argument("--motions", nargs="+", metavar="SPEC", help="motion specs (default: the checkpoint's)")
     p.add_argument("--speeds", nargs="+", type=positive_float, default=[1.0], help="playback speeds (default 1.0)")

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from farm_warp.motion.clip import MotionFileError
-from farm_warp.utils.cli import Parser, add_physics_flag, positive_float
+from farm_warp.utils.cli import MOTION_SOURCES, Parser, add_physics_flag, early_problem, positive_float
 
 
 def cmd_import(args) -> int:
@@ -206,7 +206,7 @@ def build_parser() -> argparse.ArgumentParser:
     plausible_flags(p)
     p.set_defaults(func=cmd_import)
     p = sub.add_parser("inspect", parents=[common], help="list the clips of a motion source")
-    p.add_argument("motions", help="library file, motion folder/file (.npz, .bvh, .txt), or 'embedded'")
+    p.add_argument("motions", help=MOTION_SOURCES)
     p.add_argument(
         "--check",
         action="store_true",
@@ -223,7 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_stats)
     p = sub.add_parser("play", parents=[common], help="render one reference clip to a GIF (headless)")
     p.add_argument("clip", help="clip name (see inspect)")
-    p.add_argument("--motions", default="embedded", help="library file, AMASS folder/file, or 'embedded' (default)")
+    p.add_argument("--motions", default="embedded", help=f"{MOTION_SOURCES} (default: embedded)")
     p.add_argument("--out", help="animation to write, .gif or .mp4 (default: <clip>.gif)")
     p.add_argument("--speed", type=positive_float, default=1.0, help="playback speed (default 1.0)")
     p.set_defaults(func=cmd_play)
@@ -232,6 +232,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    sources = getattr(args, "paths", None) or getattr(args, "motions", None)
+    problem = early_problem(
+        motions=[sources] if isinstance(sources, str) else sources, device=getattr(args, "device", None)
+    )
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
     from farm_warp import quiet_warp
 
     quiet_warp()

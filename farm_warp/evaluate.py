@@ -14,7 +14,8 @@ dataset. Writes, under --out:
   compare.md      (two checkpoints) every metric of the second relative to the first, and
                   the relative reduction of the failure rate
   clips_<run>.csv per-clip results; summary.json everything above as numbers
-  plots/          expert usage per dataset, MPJPE_g over time for --plot-clips, speed survival
+  plots/          expert usage per dataset, MPJPE_g over time for --plot-clips, and the share of
+                  the reference clips' frames above each joint speed (reference_joint_speeds.png)
 With --export-usd DIR, an animated .usda per --plot-clips clip (simulated humanoid coloured by
 its active experts, reference as a ghost); with --video DIR, the same as a GIF rendered headless.
 """
@@ -29,7 +30,7 @@ from pathlib import Path
 
 from farm_warp.motion.clip import MotionFileError
 from farm_warp.training.checkpoint import CheckpointError
-from farm_warp.utils.cli import Parser, add_physics_flag, positive_float, positive_int
+from farm_warp.utils.cli import MOTION_SOURCES, Parser, add_physics_flag, early_problem, positive_float, positive_int
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -47,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--motions",
         nargs="+",
         metavar="SPEC",
-        help="datasets: library .npz, folder/file of AMASS .npz, or 'embedded' (default: embedded)",
+        help=f"datasets, one per argument: {MOTION_SOURCES} (default: embedded)",
     )
     p.add_argument(
         "--clips",
@@ -109,6 +110,15 @@ def _labels(paths: list[str]) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    problem = early_problem(
+        checkpoints={"--checkpoint": args.checkpoint},
+        motions=args.motions,
+        files={"--split": args.split},
+        device=args.device,
+    )
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
     from farm_warp import quiet_warp
 
     quiet_warp()
@@ -225,7 +235,7 @@ def run(args) -> int:
 
 
 def write_plots_and_animations(args, results: dict, summaries: dict, motions, plot_dir: Path) -> None:
-    """Expert usage, MPJPE over time and speed survival plots; --video and --export-usd files."""
+    """Expert usage, MPJPE over time and the references' joint speeds; --video and --export-usd files."""
     import numpy as np
 
     from farm_warp.evaluation import plots
@@ -245,7 +255,11 @@ def write_plots_and_animations(args, results: dict, summaries: dict, motions, pl
         )
         for d in motions.datasets
     }
-    plot_speed_survival(speeds, plot_dir / "speed_survival.png", title=f"Motion dynamics at {args.speed:g}x")
+    plot_speed_survival(
+        speeds,
+        plot_dir / "reference_joint_speeds.png",
+        title=f"The reference clips' joint speeds at {args.speed:g}x (not the policy's)",
+    )
     if args.video:
         from farm_warp.evaluation.video import clip_video
 

@@ -34,7 +34,16 @@ from farm_warp.motion.clip import MotionFileError
 from farm_warp.policy.config import MoEVariant
 from farm_warp.training.checkpoint import CheckpointError
 from farm_warp.training.presets import PRESETS
-from farm_warp.utils.cli import Parser, add_physics_flag, fraction, non_negative_int, positive_float, positive_int
+from farm_warp.utils.cli import (
+    MOTION_SOURCES,
+    Parser,
+    add_physics_flag,
+    early_problem,
+    fraction,
+    non_negative_int,
+    positive_float,
+    positive_int,
+)
 from farm_warp.utils.progress import announce_build
 
 VARIANTS = MoEVariant.__args__  # type: ignore[attr-defined]
@@ -56,7 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--motions",
         nargs="+",
         metavar="SPEC",
-        help="motion library .npz, folder/file of AMASS .npz, or 'embedded' (default: embedded)",
+        help=f"{MOTION_SOURCES} (default: embedded)",
     )
     p.add_argument(
         "--clips",
@@ -157,6 +166,15 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    problem = early_problem(
+        checkpoints={"--resume": args.resume, "--init-from": args.init_from, "--base-checkpoint": args.base_checkpoint},
+        motions=args.motions,
+        files={"--split": args.split},
+        device=args.device,
+    )
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
     from farm_warp import quiet_warp
     from farm_warp.utils.distributed import init_from_env, shutdown
 

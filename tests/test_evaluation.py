@@ -212,7 +212,9 @@ def test_evaluate_cli_writes_tables_plots_and_usd(tiny_checkpoint, tmp_path, cap
     assert summary["results"][name]["Total"]["clips"] == 15
     assert (out / "table.md").exists() and (out / "compare.md").exists()
     assert len((out / f"clips_{name}.csv").read_text().splitlines()) == 16
-    assert (out / "plots" / "speed_survival.png").exists() and (out / "plots" / f"mpjpe_{name}_walk.png").exists()
+    assert (out / "plots" / "reference_joint_speeds.png").exists() and (
+        out / "plots" / f"mpjpe_{name}_walk.png"
+    ).exists()
     assert (tmp_path / "usd" / f"{name}_walk.usda").exists()
     from PIL import Image
 

@@ -79,6 +79,10 @@ def test_resume_continues_exactly(embedded_library, tmp_path, average, bins, phy
     first.train()
     ckpt = load_checkpoint(tmp_path / "b")
     assert ckpt["iteration"] == 2
+    progress = tmp_path / "b" / "progress.csv"
+    width = len(progress.read_text().splitlines()[0].split(","))
+    with open(progress, "a") as f:  # a run killed after its checkpoint logged iteration 3 already
+        f.write("3" + ",0.5" * (width - 1) + "\n")
     resumed = Trainer(tiny(4), motions, "cpu", tmp_path / "b", start=Start.resume(ckpt), progress=False)
     resumed.train()
     for (k, a), b in zip(straight.policy.state_dict().items(), resumed.policy.state_dict().values(), strict=True):

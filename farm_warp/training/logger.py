@@ -9,20 +9,30 @@ from pathlib import Path
 
 
 class RunLogger:
-    def __init__(self, out_dir: Path, resume: bool = False):
+    """``resume_iteration``: a run resumed from that iteration's checkpoint. The rows a killed run
+    logged after it are dropped (CSV and TensorBoard): the resumed run logs those iterations again."""
+
+    def __init__(self, out_dir: Path, resume_iteration: int | None = None):
         self.out_dir = out_dir
         self.csv_path = out_dir / "progress.csv"
         self._fields: list[str] | None = None
-        if resume and self.csv_path.exists():
+        if resume_iteration is not None and self.csv_path.exists():
             with open(self.csv_path, newline="") as f:
-                self._fields = next(csv.reader(f), None)
+                rows = list(csv.reader(f))
+            if rows:
+                self._fields = rows[0]
+                kept = [r for r in rows[1:] if r and int(float(r[0])) <= resume_iteration]
+                if len(kept) < len(rows) - 1:
+                    self._rewrite(kept)
         try:
             from torch.utils.tensorboard import SummaryWriter
         except ImportError as e:  # tensorboard is a dependency; a hand-made environment may lack it
             warnings.warn(f"TensorBoard logging is off ({e}); progress.csv is still written", stacklevel=2)
             self.tb = None
         else:
-            self.tb = SummaryWriter(log_dir=str(out_dir / "tensorboard"))
+            # purge_step: TensorBoard hides what an earlier writer logged from that step on.
+            purge = None if resume_iteration is None else resume_iteration + 1
+            self.tb = SummaryWriter(log_dir=str(out_dir / "tensorboard"), purge_step=purge)
 
     def log(self, iteration: int, values: dict[str, float]) -> None:
         """One CSV row (columns seen for the first time widen the file: earlier rows get blanks)."""
@@ -46,6 +56,10 @@ class RunLogger:
         with open(self.csv_path, newline="") as f:
             rows = list(csv.reader(f))[1:]
         self._fields = self._fields + new_fields
+        self._rewrite(rows)
+
+    def _rewrite(self, rows: list[list[str]]) -> None:
+        """The CSV as the header and ``rows`` (padded to the header), replaced atomically."""
         tmp = self.csv_path.with_suffix(".csv.tmp")
         with open(tmp, "w", newline="") as f:
             w = csv.writer(f)

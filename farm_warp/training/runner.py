@@ -108,7 +108,7 @@ class Trainer:
         self.logger = None
         if dist.is_main:
             self.out_dir.mkdir(parents=True, exist_ok=True)
-            self.logger = RunLogger(self.out_dir, resume=resume is not None)
+            self.logger = RunLogger(self.out_dir, resume_iteration=self.iteration if resume is not None else None)
 
     # ------------------------------------------------------------------ the loop
     def train(self, iterations: int | None = None, stop_after_s: float | None = None) -> dict[str, float]:

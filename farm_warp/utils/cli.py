@@ -9,7 +9,12 @@ import sys
 
 
 class Parser(argparse.ArgumentParser):
-    """argparse with a one-line error (and a pointer to --help) instead of the usage block."""
+    """argparse with a one-line error (and a pointer to --help) instead of the usage block, and
+    no abbreviated flags: a typo such as --num-env is an error, not silently --num-envs."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):
         print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
@@ -51,6 +56,12 @@ def fraction(text: str) -> float:
     return value
 
 
+# Every motion source that load_motions reads, for the --motions help of every command.
+MOTION_SOURCES = (
+    "a motion library .npz (data import), AMASS .npz, .bvh (CMU, Bandai Namco, LAFAN1 / Mixamo rigs) or "
+    "DeepMimic .txt files or folders of them, or 'embedded'"
+)
+
 PHYSICS_CHOICES = ("auto", "mujoco_warp", "mujoco_c")  # articulation/config.py's PHYSICS, without its imports
 
 
@@ -63,3 +74,29 @@ def add_physics_flag(p: argparse.ArgumentParser, default: str) -> None:
         "(MuJoCo's C engine, cpu only, many times faster there), auto (mujoco_warp on cuda, mujoco_c "
         f"on cpu) (default: {default})",
     )
+
+
+def early_problem(
+    checkpoints: dict[str, list[str] | str | None] | None = None,
+    motions: list[str] | None = None,
+    files: dict[str, str | None] | None = None,
+    device: str | None = None,
+) -> str | None:
+    """What is wrong with the command line's paths and device, found before the heavy imports
+    (torch's CUDA, Warp, Newton): a missing checkpoint, motion source or file, a malformed device.
+    The full checks still run later; this only makes the common mistakes cost no wait."""
+    from pathlib import Path
+
+    for flag, paths in (checkpoints or {}).items():
+        for path in [paths] if isinstance(paths, str) else paths or []:
+            if not Path(path).exists():
+                return f"{path}: no such checkpoint ({flag})"
+    for spec in motions or []:
+        if spec != "embedded" and not Path(spec).exists():
+            return f"{spec}: no such file or folder (use {MOTION_SOURCES})"
+    for flag, path in (files or {}).items():
+        if path is not None and not Path(path).exists():
+            return f"{flag} {path}: no such file"
+    if device is not None and not (device in ("cpu", "cuda") or (device.startswith("cuda:") and device[5:].isdigit())):
+        return f"unknown device {device!r}: use 'cpu', 'cuda' or 'cuda:N'"
+    return None

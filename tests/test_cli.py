@@ -1,0 +1,66 @@
+"""What every command line shares: no abbreviated flags, early checks of paths and devices, and
+commands that work from any folder."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from farm_warp import data as data_cli
+from farm_warp import evaluate as evaluate_cli
+from farm_warp import export as export_cli
+from farm_warp import train as train_cli
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize(
+    "parser,argv,flag",
+    [
+        (train_cli.build_parser, ["--num-env", "8"], "--num-env"),  # not --num-envs
+        (evaluate_cli.build_parser, ["--checkpoint", "x.pt", "--max-env", "4"], "--max-env"),  # not --max-envs
+        (export_cli.build_parser, ["--checkpoint", "x.pt", "--weight", "w.pt"], "--weight"),
+        (data_cli.build_parser, ["inspect", "embedded", "--che"], "--che"),
+    ],
+)
+def test_abbreviated_flags_are_refused(parser, argv, flag, capsys):
+    with pytest.raises(SystemExit) as e:
+        parser().parse_args(argv)
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert f"unrecognized arguments: {flag}" in err and len(err.strip().splitlines()) == 1
+
+
+def test_bad_paths_and_devices_are_named_before_the_simulator_loads():
+    """A missing checkpoint, motion source or split, or a malformed device: one line, exit 2,
+    before Newton and MuJoCo Warp load (with Warp's start-up, most of the wait)."""
+    cases = [
+        ("train", ["--resume", "nowhere/run"], "nowhere/run: no such checkpoint (--resume)"),
+        ("train", ["--motions", "nowhere.npz"], "nowhere.npz: no such file or folder"),
+        ("train", ["--split", "nowhere.json"], "--split nowhere.json: no such file"),
+        ("train", ["--device", "gpu0"], "unknown device 'gpu0'"),
+        ("evaluate", ["--checkpoint", "missing.pt"], "missing.pt: no such checkpoint (--checkpoint)"),
+        ("data", ["import", "nowhere", "--out", "x.npz"], "nowhere: no such file or folder"),
+    ]
+    for module, argv, message in cases:
+        code = (
+            "import sys\n"
+            f"from farm_warp import {module}\n"
+            f"rc = {module}.main({argv!r})\n"
+            "print(rc, 'newton' in sys.modules, 'mujoco_warp' in sys.modules)\n"
+        )
+        run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
+        assert run.stdout.split() == ["2", "False", "False"], (module, argv, run.stdout, run.stderr[-500:])
+        assert message in run.stderr and len(run.stderr.strip().splitlines()) == 1, (argv, run.stderr)
+
+
+def test_commands_run_from_the_folder_that_holds_a_clone_named_farm_warp(tmp_path):
+    """`git clone` names the checkout farm_warp; run from its parent, that folder must not shadow
+    the installed package (an editable install in compat mode puts the checkout on the path)."""
+    (tmp_path / "farm_warp").symlink_to(ROOT, target_is_directory=True)
+    run = subprocess.run(
+        [sys.executable, "-m", "farm_warp.train", "--help"], capture_output=True, text=True, cwd=tmp_path, timeout=120
+    )
+    assert run.returncode == 0, run.stderr[-800:]
+    assert "--physics" in run.stdout
