@@ -94,11 +94,7 @@ def main(argv: list[str] | None = None) -> None:
         }
         emit({**common, "case": "step", "env_steps_per_s": round(n / sec, 1), "ms_per_step": round(sec * 1e3, 3)})
 
-        def kernels(env=env):
-            env._score(env._measure_params)
-            env._observe()
-
-        warp_sec = timed(kernels, steps, args.device, warmup=2)
+        warp_sec = timed(env.measure_and_observe, steps, args.device, warmup=2)
         compute, inputs = torch_obs_reward(env)
         eager_sec = timed(
             lambda compute=compute, inputs=inputs: compute(*inputs), max(steps // 4, 3), args.device, warmup=1

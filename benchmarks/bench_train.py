@@ -97,12 +97,7 @@ def measure(trainer: Trainer, device: str, iterations: int) -> dict:
     actions = torch.zeros(n, 69, device=env.torch_device)
     t_step = timed(lambda: env.step(actions), 10, device)
 
-    def kernels():
-        env._score(env._measure_params)
-        env._reset_kernels(random_starts=False)
-        env._observe()
-
-    t_kernels = timed(kernels, 10, device)
+    t_kernels = timed(env.measure_and_observe, 10, device)
 
     def forward():
         with trainer.ppo.autocast():

@@ -86,7 +86,7 @@ def env_reference(device, lib):
     }
     reward, _, _, info = env.measure()
     now = {k: v[:, 0] for k, v in env.now.torch.items() if k != "time"}
-    step = env.info["episode_length"].new_tensor(env._step.numpy()).to(env.torch_device)
+    step = env.info["step"]
     r = ref.reward(
         pos, quat, lin, ang, now["pos"], now["quat"], now["lin_vel"], now["ang_vel"], a.power, step, env.config.reward
     )

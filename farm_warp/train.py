@@ -33,6 +33,7 @@ from pathlib import Path
 from farm_warp.motion.clip import MotionFileError
 from farm_warp.policy.config import MoEVariant
 from farm_warp.training.checkpoint import CheckpointError
+from farm_warp.training.config import MINING_SPEED
 from farm_warp.training.presets import PRESETS
 from farm_warp.utils.cli import (
     MOTION_SOURCES,
@@ -51,7 +52,7 @@ VARIANTS = MoEVariant.__args__  # type: ignore[attr-defined]
 # from one left out: a run from a checkpoint refuses what its config would override. DEFAULTS
 # fills in the rest after parsing.
 CONFIG_FLAGS = ("stage", "preset", "variant", "terrain", "seed", "bf16", "speed", "physics")
-DEFAULTS = {"stage": "base", "seed": 0, "variant": "res_moe", "speed": 1.25, "bf16": False}
+DEFAULTS = {"stage": "base", "seed": 0, "variant": "res_moe", "speed": MINING_SPEED, "bf16": False}
 # What --stage mine uses (argparse dests); it refuses any other flag.
 MINING_FLAGS = ("stage", "base_checkpoint", "motions", "clips", "split", "speed", "device", "physics", "out", "quiet")
 
@@ -465,7 +466,7 @@ def next_commands(
         lines.append(f"  python -m farm_warp.train --stage mine --base-checkpoint {best}{motions}")
     else:
         base_arg = f" --checkpoint {base}" if base else ""
-        lines.append(f"  python -m farm_warp.evaluate{base_arg} --checkpoint {best}{motions} --speed 1.25")
+        lines.append(f"  python -m farm_warp.evaluate{base_arg} --checkpoint {best}{motions} --speed {MINING_SPEED:g}")
     return "\n".join(lines)
 
 

@@ -100,7 +100,7 @@ def test_the_reference_state_has_zero_error_and_maximal_reward(embedded_library)
     torch.testing.assert_close(terms[:, 1], torch.full((4,), cfg.w_rot))
     torch.testing.assert_close(terms[:, 4], torch.full((4,), cfg.w_root_height))
     # velocities come from finite differences of positions vs of joint angles: equal to O(dt^2)
-    assert reward.min() > cfg.max_reward - 0.005
+    assert reward.min() > cfg.w_pos + cfg.w_rot + cfg.w_vel + cfg.w_ang_vel + cfg.w_root_height - 0.005
     assert not terminated.any() and not truncated.any()
     # The target offsets of a tracked state are the clip's own displacements to frames f + k, in
     # the heading frame of the root at f; the time feature is k dt (these clips are long enough).

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from farm_warp.training.presets import PRESETS, make_config, preset_policy
+from farm_warp.training.presets import PRESETS, make_config
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 COLUMNS = (
@@ -90,5 +90,5 @@ def test_a_preset_is_complete_when_built(name):
         1.0,
         1.5,
     )
-    assert base.policy == farm.policy == preset_policy(name)  # the FARM stage keeps its base's policy sizes
+    assert base.policy == farm.policy == PRESETS[name]("base").policy  # the FARM stage keeps its base's policy sizes
     assert farm.ppo.actor_lr < base.ppo.actor_lr

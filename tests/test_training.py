@@ -426,9 +426,9 @@ class _ScriptedPolicy(ActorCritic):
     residual targets, a = 0 replays the reference and a = 1 bends every joint by 1 rad, a fall."""
 
     def __init__(self, shapes, bias: torch.Tensor):
-        from farm_warp.training.presets import preset_policy
+        from farm_warp.training.presets import make_config
 
-        super().__init__(preset_policy("small"), shapes, 69)
+        super().__init__(make_config("base", "small").policy, shapes, 69)
         self.bias = bias
 
     @torch.no_grad()

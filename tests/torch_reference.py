@@ -8,8 +8,21 @@ import torch
 from farm_warp.motion import rotations as rot
 
 
+def yaw_quat(q: torch.Tensor) -> torch.Tensor:
+    """The heading: rotation about z by the yaw of q's forward (x) axis."""
+    fwd = rot.rotate(q, torch.tensor([1.0, 0.0, 0.0], dtype=q.dtype, device=q.device).expand_as(q[..., :3]))
+    return rot.axis_quat(2, torch.atan2(fwd[..., 1], fwd[..., 0]))
+
+
+def tan_norm(q: torch.Tensor) -> torch.Tensor:
+    """6-vector: the rotated x (tangent) and z (normal) axes, a continuous rotation encoding."""
+    ex = torch.tensor([1.0, 0.0, 0.0], dtype=q.dtype, device=q.device).expand_as(q[..., :3])
+    ez = torch.tensor([0.0, 0.0, 1.0], dtype=q.dtype, device=q.device).expand_as(q[..., :3])
+    return torch.cat([rot.rotate(q, ex), rot.rotate(q, ez)], dim=-1)
+
+
 def _heading_inv(root_quat: torch.Tensor) -> torch.Tensor:
-    return rot.conjugate(rot.yaw_quat(root_quat))
+    return rot.conjugate(yaw_quat(root_quat))
 
 
 def self_obs(body_pos, body_quat, body_lin_vel, body_ang_vel, ground_height=None):
@@ -19,7 +32,7 @@ def self_obs(body_pos, body_quat, body_lin_vel, body_ang_vel, ground_height=None
     root = body_pos[:, 0]
     height = root[:, 2:3] - (0.0 if ground_height is None else ground_height(root[:, 0], root[:, 1])[:, None])
     local_pos = rot.rotate(h_inv[:, 1:], body_pos[:, 1:] - root[:, None])
-    rots = rot.tan_norm(rot.multiply(h_inv, body_quat))
+    rots = tan_norm(rot.multiply(h_inv, body_quat))
     lin = rot.rotate(h_inv, body_lin_vel)
     ang = rot.rotate(h_inv, body_ang_vel)
     return torch.cat([height, local_pos.flatten(1), rots.flatten(1), lin.flatten(1), ang.flatten(1)], dim=1)
@@ -28,7 +41,7 @@ def self_obs(body_pos, body_quat, body_lin_vel, body_ang_vel, ground_height=None
 def target_obs(body_pos, body_quat, ref_pos, ref_quat, ref_time, now_time, speed):
     """Sim (N, 24, ...), reference frames (N, K, 24, ...) -> (N, K, 433)."""
     n, k, nb = ref_pos.shape[:3]
-    heading = rot.yaw_quat(body_quat[:, 0])[:, None, None].expand(n, k, nb, 4)
+    heading = yaw_quat(body_quat[:, 0])[:, None, None].expand(n, k, nb, 4)
     h_inv = rot.conjugate(heading)
     pos = body_pos[:, None].expand(n, k, nb, 3)
     quat = body_quat[:, None].expand(n, k, nb, 4)
@@ -37,7 +50,7 @@ def target_obs(body_pos, body_quat, ref_pos, ref_quat, ref_time, now_time, speed
     rel_root = rot.rotate(h_inv, ref_pos - root)
     diff = rot.multiply(rot.multiply(h_inv, rot.multiply(ref_quat, rot.conjugate(quat))), heading)
     local = rot.multiply(h_inv, ref_quat)
-    per_body = torch.cat([rel_body, rel_root, rot.tan_norm(diff), rot.tan_norm(local)], dim=-1)  # (N, K, 24, 18)
+    per_body = torch.cat([rel_body, rel_root, tan_norm(diff), tan_norm(local)], dim=-1)  # (N, K, 24, 18)
     time_feature = ((ref_time - now_time[:, None]) / speed[:, None])[..., None]
     return torch.cat([per_body.flatten(2), time_feature], dim=-1)
 
@@ -48,7 +61,7 @@ def terrain_obs(body_pos, body_quat, points: int, spacing: float, ground_height=
     r, c = torch.meshgrid(torch.arange(points), torch.arange(points), indexing="ij")
     local = torch.stack([(r - half) * spacing, (c - half) * spacing, torch.zeros_like(r, dtype=torch.float32)], -1)
     local = local.reshape(1, -1, 3).to(body_pos).expand(n, -1, 3)
-    heading = rot.yaw_quat(body_quat[:, 0])[:, None].expand(n, points * points, 4)
+    heading = yaw_quat(body_quat[:, 0])[:, None].expand(n, points * points, 4)
     p = body_pos[:, 0][:, None] + rot.rotate(heading, local)
     h = torch.zeros_like(p[..., 0]) if ground_height is None else ground_height(p[..., 0], p[..., 1])
     return body_pos[:, 0, 2:3] - h

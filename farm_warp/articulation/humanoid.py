@@ -6,13 +6,14 @@
     worlds.body_pos                       # (N, 24, 3) torch view of Newton's state
 
 All state tensors share memory with the Warp arrays that the solver writes: nothing
-is copied, and writing into them writes the simulation state (call
-:meth:`refresh_kinematics` afterwards for the change to reach the body poses).
+is copied, and writing into them writes the simulation state (``reset`` writes a state and
+applies forward kinematics to it).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -192,16 +193,17 @@ class HumanoidWorlds:
         self._reset_q = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
         self._reset_qd = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
 
-        # The Warp arrays that kernels outside this class read or write (the env's step, in its graph).
-        self.wp = {"action_offset": self._action_offset, "power": self._power, "body_lin_vel": self._body_lin_vel}
         self._make_views()
-        self._graph = None
-        if config.use_graph and self.capturable:
-            self.simulate()  # warm-up: compiles kernels and lets the solver allocate outside capture
-            with wp.ScopedCapture(device=dev) as capture:
-                self.simulate()
-            self._graph = capture.graph
+        self._graph = capture_graph(self.simulate, dev) if config.use_graph and self.capturable else None
         self.stand_all()
+
+    @property
+    def arrays(self) -> WorldArrays:
+        """The Warp arrays of the worlds' state for kernels outside this class (the env's step)."""
+        s0 = self.state_0
+        return WorldArrays(
+            s0.joint_q, s0.joint_qd, s0.body_q, s0.body_qd, self._body_lin_vel, self._action_offset, self._power
+        )
 
     def stand_all(self) -> None:
         """Every world in the zero pose at rest, soles just above the ground, solver buffers cleared."""
@@ -432,10 +434,6 @@ class HumanoidWorlds:
             self.solver.reset(self.state_0, world_mask=mask, flags=int(StateFlags(0)))
         self._eval_fk(mask[: self.num_worlds])
 
-    def refresh_kinematics(self) -> None:
-        """Recompute body poses and velocities of all worlds from joint_q / joint_qd."""
-        self._eval_fk(None)
-
     def _eval_fk(self, mask: wp.array | None) -> None:
         import newton
 
@@ -452,6 +450,29 @@ class HumanoidWorlds:
         if t.numel() and (int(t.min()) < 0 or int(t.max()) >= self.num_worlds):
             raise ValueError(f"env ids must lie in [0, {self.num_worlds}), got {t.tolist()}")
         return t
+
+
+@dataclass(frozen=True)
+class WorldArrays:
+    """The worlds' state as flat Warp arrays. The same objects after every control step (an even
+    number of substeps swaps the state buffers back), so a captured graph may hold them."""
+
+    joint_q: wp.array  # (N * 76,) free joint (x, y, z, qx, qy, qz, qw) + 69 hinges per world
+    joint_qd: wp.array  # (N * 75,) the root's COM velocity and angular velocity (world) + hinges
+    body_q: wp.array  # (N * 24,) transforms
+    body_qd: wp.array  # (N * 24,) spatial velocities at each body's COM
+    body_lin_vel: wp.array  # (N * 24,) vec3: velocity of each body's origin
+    action_offset: wp.array  # (N, 69): q* = offset + scale * a, written by the env each step
+    power: wp.array  # (N,): mean over substeps of sum |tau * qd|
+
+
+def capture_graph(step: Callable[[], None], device: wp.Device):
+    """``step``'s launches as a graph (CUDA, or Warp's CPU graph), after one warm-up call that
+    compiles the kernels and lets the solver allocate outside the capture."""
+    step()
+    with wp.ScopedCapture(device=device) as capture:
+        step()
+    return capture.graph
 
 
 def check_action_shape(actions, num_worlds: int) -> None:

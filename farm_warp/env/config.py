@@ -8,6 +8,9 @@ from typing import Literal
 from farm_warp.articulation.config import SimConfig
 from farm_warp.kernels.layout import SELF_DIM, TARGET_DIM
 
+# FARM's frame-accelerated augmentation: each episode at v ~ U[1, 1.5]; the base stage plays v = 1.
+FARM_SPEEDS = (1.0, 1.5)
+
 
 @dataclass
 class TerrainConfig:
@@ -50,10 +53,6 @@ class RewardConfig:
     power_coef: float = 1e-5
     power_free_steps: int = 5  # no power penalty in the first steps after a reset
 
-    @property
-    def max_reward(self) -> float:
-        return self.w_pos + self.w_rot + self.w_vel + self.w_ang_vel + self.w_root_height
-
 
 @dataclass
 class StartBinsConfig:
@@ -88,8 +87,8 @@ class EnvConfig:
     # replays the clip with velocity tracking and the policy learns the corrections (DReCon).
     residual_actions: bool = False
     # Frame-accelerated augmentation: v ~ U[speed_min, speed_max] per episode; fixed_speed overrides.
-    speed_min: float = 1.0
-    speed_max: float = 1.5
+    speed_min: float = FARM_SPEEDS[0]
+    speed_max: float = FARM_SPEEDS[1]
     fixed_speed: float | None = None
     termination_distance: float | None = 0.25  # m, any body this far from its reference; None: never
     grace_steps: int = 5  # no termination in the first steps after a reset

@@ -20,7 +20,7 @@ import torch
 import warp as wp
 
 from farm_warp import skeleton as sk
-from farm_warp.articulation.humanoid import HumanoidWorlds, check_action_shape, resolve_device
+from farm_warp.articulation.humanoid import HumanoidWorlds, capture_graph, check_action_shape, resolve_device
 from farm_warp.env.config import EnvConfig
 from farm_warp.env.start_bins import StartBins
 from farm_warp.env.terrain import Terrain
@@ -122,6 +122,7 @@ class TrackingEnv:
             "episode_length": t(self._episode_length),  # steps of the episode that just ended (where done)
             "clip": t(self._clip),  # after the step (and any reset)
             "time": t(self._time),
+            "step": t(self._step),  # control steps into the current episode
             "speed": t(self._speed),
         }
         # Hinge angles of the reference at each env's current time: PD targets that replay the clip.
@@ -132,11 +133,8 @@ class TrackingEnv:
         self.reset()
         if cfg.sim.use_graph and self.art.capturable:
             state = self._save_episode_state()
-            self._step_kernels()  # warm-up outside capture: compiles kernels, lets the solver allocate
-            with wp.ScopedCapture(device=dev) as capture:
-                self._step_kernels()
-            self._graph = capture.graph
-            self._restore_episode_state(state)
+            self._graph = capture_graph(self._step_kernels, dev)
+            self._restore_episode_state(state)  # undo the two steps the capture took
 
     # ------------------------------------------------------------------ public API
     def reset(
@@ -234,6 +232,13 @@ class TrackingEnv:
         self._score(self._measure_params)
         return self.reward, self.terminated, self.truncated, self.info
 
+    def measure_and_observe(self):
+        """:meth:`measure`, then the observations of the current state: every kernel a step runs
+        after the physics, resets aside (benchmarks time them apart from the physics)."""
+        self.measure()
+        self._observe()
+        return self.obs
+
     def step_reference(self):
         """A step without physics: motion time advances and every env's state is set exactly on
         its reference (an oracle for checking metrics and datasets). Returns what ``step`` does."""
@@ -258,7 +263,7 @@ class TrackingEnv:
                 pd_kernels.reference_offset,
                 dim=(n, sk.NUM_DOFS),
                 inputs=[self._next_q, self._next_qd, self.art.kp, self.art.kd],
-                outputs=[self.art.wp["action_offset"]],
+                outputs=[self.art.arrays.action_offset],
                 device=dev,
             )
         self.art.simulate()
@@ -301,7 +306,7 @@ class TrackingEnv:
                 self.now.quat,
                 self.now.lin_vel,
                 self.now.ang_vel,
-                self.art.wp["power"],
+                self.art.arrays.power,
                 self._step,
                 self._time,
                 self._duration,
@@ -448,7 +453,8 @@ class TrackingEnv:
         )
 
     def _sim_arrays(self):
-        return self.art.state_0.body_q, self.art.wp["body_lin_vel"], self.art.state_0.body_qd
+        a = self.art.arrays
+        return a.body_q, a.body_lin_vel, a.body_qd
 
     # ------------------------------------------------------------------ helpers
     def _mask_all(self) -> None:
@@ -505,11 +511,11 @@ class TrackingEnv:
         return arrays
 
     def _save_episode_state(self) -> dict:
-        arts = self.art
+        arrays = self.art.arrays
         return {
             "episode": [wp.clone(a) for a in self._episode_arrays()],
-            "joint_q": wp.clone(arts.state_0.joint_q),
-            "joint_qd": wp.clone(arts.state_0.joint_qd),
+            "joint_q": wp.clone(arrays.joint_q),
+            "joint_qd": wp.clone(arrays.joint_qd),
         }
 
     def _restore_episode_state(self, state: dict) -> None:
@@ -518,8 +524,8 @@ class TrackingEnv:
             wp.copy(dst, src)
         if self.start_bins is not None:
             self.start_bins.after_load()
-        wp.copy(self.art.state_0.joint_q, state["joint_q"])
-        wp.copy(self.art.state_0.joint_qd, state["joint_qd"])
+        wp.copy(self.art.arrays.joint_q, state["joint_q"])
+        wp.copy(self.art.arrays.joint_qd, state["joint_qd"])
         self._mask_all()
         self.art.restart_solver(self._reset_mask)
         self._sample_now()

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from farm_warp.evaluation.rollout import ClipResult
+from farm_warp.evaluation.rollout import FAIL_MPJPE, ClipResult
 from farm_warp.utils.io import atomic_path
 
 EXPERT_COLOURS = ("#4c72b0", "#dd8452", "#c44e52", "#8172b3", "#937860")
@@ -106,7 +106,7 @@ def mpjpe_timeline(result: ClipResult, path: Path, speed: float) -> Path:
     else:
         fig, ax = plt.subplots(figsize=(7, 3.0))
     ax.plot(t, err, color="black", lw=1.2)
-    ax.axhline(500, color="#c44e52", ls="--", lw=0.8, label="failure threshold (0.5 m)")
+    ax.axhline(1e3 * FAIL_MPJPE, color="#c44e52", ls="--", lw=0.8, label=f"failure threshold ({FAIL_MPJPE:g} m)")
     ax.set_ylabel("MPJPE_g (mm)")
     ax.set_title(f"{result.name} at {speed:g}x ({'success' if result.success else 'failed'})")
     ax.legend(loc="upper left", fontsize=8)

@@ -54,28 +54,27 @@ class ClipResult:
         return self.survived_frames / max(self.frames, 1)
 
 
-# Contact buffers of the evaluation env. Training terminates a fall within steps; evaluation plays
-# a failed clip to its end, and a humanoid crumpled on the ground touches itself and the ground
-# at up to ~170 points, ~680 constraint rows in one world (measured with random targets, 16
-# worlds x 150 steps): far beyond training's 64 / 256, which only lying clips need (33 / 45).
-# Larger buffers change nothing where training's do not overflow.
+# Contact buffers of the evaluation env (MuJoCo Warp's are fixed). Training terminates a fall
+# within steps; evaluation plays a failed clip to its end, crumpled on the ground, with far more
+# contacts and constraint rows than training's buffers hold (tests/test_contacts.py). Larger
+# buffers change nothing where training's do not overflow.
 EVAL_NCONMAX = 256
 EVAL_NJMAX = 1024
 
 
 def evaluation_env_config(base: EnvConfig, num_envs: int, speed: float) -> EnvConfig:
-    """The training env's physics, observations and action mapping, with evaluation's episode
-    rules: a fixed speed, flat ground, no termination or automatic resets."""
+    """The training env with evaluation's episode rules: a fixed speed, flat ground, no
+    termination or automatic resets, no start bins. Every other field (physics, observations,
+    action mapping, reward) is training's, so a new env field reaches evaluation unchanged."""
     sim = dataclasses.replace(
         base.sim, nconmax=max(base.sim.nconmax, EVAL_NCONMAX), njmax=max(base.sim.njmax, EVAL_NJMAX)
     )
-    return EnvConfig(
+    return dataclasses.replace(
+        base,
         num_envs=num_envs,
         sim=sim,
-        reward=base.reward,
-        future_frames=base.future_frames,
-        residual_actions=base.residual_actions,
-        terrain=type(base.terrain)(obs_points=base.terrain.obs_points, obs_spacing=base.terrain.obs_spacing),
+        terrain=dataclasses.replace(base.terrain, kind="flat"),
+        start_bins=type(base.start_bins)(),
         fixed_speed=speed,
         termination_distance=None,
         auto_reset=False,

@@ -14,8 +14,8 @@ from __future__ import annotations
 import warp as wp
 
 from farm_warp.kernels.math import quat_angle
+from farm_warp.skeleton import NUM_BODIES
 
-NUM_BODIES = 24
 NUM_TERMS = 6  # pos, rot, vel, ang_vel, height, power (the last one negative)
 
 

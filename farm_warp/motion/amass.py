@@ -113,13 +113,8 @@ def read_amass(path: str | Path) -> tuple[np.ndarray, np.ndarray, float]:
     return aa, trans, fps
 
 
-def smpl_to_hinges(aa: np.ndarray, trans: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """SMPL axis-angles (T, 24, 3) + trans -> our root position, root quaternion and 69 hinge angles."""
-    q_smpl = rot.from_axis_angle(torch.as_tensor(aa, dtype=torch.float64))  # (T, 24, 4), SMPL order
-    return _quats_to_hinges(q_smpl, torch.as_tensor(trans, dtype=torch.float64))
-
-
 def _quats_to_hinges(q_smpl: torch.Tensor, trans: torch.Tensor):
+    """SMPL rotations (T, 24, 4) + trans -> our root position, root quaternion and 69 hinge angles."""
     qm = _basis_quat()
     root = rot.multiply(q_smpl[:, 0], qm)  # world rotation of our pelvis frame
     local = smpl_to_ours_local(q_smpl[:, list(sk.OURS_TO_SMPL[1:])])  # (T, 23, 4), our order

@@ -165,20 +165,6 @@ def slerp(a: torch.Tensor, b: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
     return normalize(wa * a + wb * b)
 
 
-def yaw_quat(q: torch.Tensor) -> torch.Tensor:
-    """The heading: rotation about z by the yaw of q's forward (x) axis."""
-    fwd = rotate(q, torch.tensor([1.0, 0.0, 0.0], dtype=q.dtype, device=q.device).expand_as(q[..., :3]))
-    yaw = torch.atan2(fwd[..., 1], fwd[..., 0])
-    return axis_quat(2, yaw)
-
-
-def tan_norm(q: torch.Tensor) -> torch.Tensor:
-    """6-vector: the rotated x (tangent) and z (normal) axes, a continuous rotation encoding."""
-    ex = torch.tensor([1.0, 0.0, 0.0], dtype=q.dtype, device=q.device).expand_as(q[..., :3])
-    ez = torch.tensor([0.0, 0.0, 1.0], dtype=q.dtype, device=q.device).expand_as(q[..., :3])
-    return torch.cat([rotate(q, ex), rotate(q, ez)], dim=-1)
-
-
 def angular_velocity(q0: torch.Tensor, q1: torch.Tensor, dt: float) -> torch.Tensor:
     """World-frame angular velocity that turns q0 into q1 in dt."""
     return to_axis_angle(multiply(q1, conjugate(q0))) / dt

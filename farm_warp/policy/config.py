@@ -16,11 +16,9 @@ from typing import Literal
 MoEVariant = Literal["res_moe", "fa_only", "no_sar", "top1", "top2", "full_moe"]
 # How the experts run (the same actions and gradients either way, tests/test_policy.py):
 #   dense   every expert on every row, inactive rows weighted 0: static shapes, no host syncs
-#           (CUDA graphs, ONNX). The default: on one H100 (fast preset, 4096 envs, bf16) FARM
-#           trains at 76.8k env-steps/s this way against 24.3k with gather.
-#   gather  each expert on the rows assigned to it: the least GPU work, but a host sync per
-#           expert per forward and a new row count every minibatch; the GPU idles ~85% of the
-#           update (benchmarks/results/train-h100-2026-12-13.jsonl)
+#           (CUDA graphs, ONNX); the default, the faster on a GPU (docs/benchmarks.md)
+#   gather  each expert on the rows assigned to it: the least arithmetic, but a host sync per
+#           expert per forward and a new row count every minibatch
 MoEExecution = Literal["gather", "dense"]
 
 

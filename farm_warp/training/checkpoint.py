@@ -145,7 +145,7 @@ def policy_from_checkpoint(ckpt: dict, device: str | torch.device) -> ActorCriti
     """Rebuild the ActorCritic the checkpoint was trained with and load its weights strictly."""
     cfg = checkpoint_config(ckpt)
     shapes = {k: tuple(v) for k, v in ckpt["obs_shapes"].items()}
-    policy = ActorCritic(cfg.policy, shapes, ckpt.get("action_dim", 69), moe=bool(ckpt["is_moe"]))
+    policy = ActorCritic(cfg.policy, shapes, ckpt.get("action_dim", sk.NUM_DOFS), moe=bool(ckpt["is_moe"]))
     load_policy_weights(policy, ckpt)
     return policy.to(device)
 

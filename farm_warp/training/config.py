@@ -11,6 +11,7 @@ from farm_warp.policy.config import PolicyConfig
 from farm_warp.ppo.config import PPOConfig
 
 Stage = Literal["base", "farm"]
+MINING_SPEED = 1.25  # FARM mines the clips its base fails when played this much faster
 
 
 @dataclass

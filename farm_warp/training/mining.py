@@ -8,6 +8,7 @@ from pathlib import Path
 from farm_warp.evaluation.rollout import FAIL_MPJPE, evaluate_clips
 from farm_warp.motion.library import MotionLibrary
 from farm_warp.training.checkpoint import checkpoint_config, policy_from_checkpoint
+from farm_warp.training.config import MINING_SPEED
 from farm_warp.utils.io import write_text_atomic
 
 MINED_FORMAT = "farm_warp.mined_clips/1"
@@ -18,7 +19,7 @@ def mine(
     motions: MotionLibrary,
     device: str,
     out_path: Path,
-    speed: float = 1.25,
+    speed: float = MINING_SPEED,
     threshold: float = FAIL_MPJPE,
     progress: bool = True,
     physics: str | None = None,
@@ -41,7 +42,7 @@ def mine_with_policy(
     motions: MotionLibrary,
     device: str,
     out_path: Path,
-    speed: float = 1.25,
+    speed: float = MINING_SPEED,
     threshold: float = FAIL_MPJPE,
     progress: bool = True,
     source: str | None = None,

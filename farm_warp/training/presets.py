@@ -20,7 +20,7 @@ import dataclasses
 from collections.abc import Callable
 
 from farm_warp.articulation.config import SimConfig
-from farm_warp.env.config import EnvConfig, StartBinsConfig, TerrainConfig
+from farm_warp.env.config import FARM_SPEEDS, EnvConfig, StartBinsConfig, TerrainConfig
 from farm_warp.policy.config import MoEConfig, MoEVariant, PolicyConfig
 from farm_warp.ppo.config import PPOConfig
 from farm_warp.training.config import EvalConfig, Stage, TrainConfig, set_seed
@@ -28,7 +28,7 @@ from farm_warp.training.config import EvalConfig, Stage, TrainConfig, set_seed
 
 def stage_speeds(stage: Stage) -> tuple[float, float]:
     """Playback speeds of training episodes: the clip's own (base), FARM's U[1, 1.5] (farm)."""
-    return (1.0, 1.0) if stage == "base" else (1.0, 1.5)
+    return (1.0, 1.0) if stage == "base" else FARM_SPEEDS
 
 
 def minibatches(num_envs: int, horizon: int, minibatch_size: int) -> int:
@@ -234,8 +234,3 @@ def make_config(
         cfg.iterations = iterations
     cfg.validate()
     return cfg
-
-
-def preset_policy(preset: str) -> PolicyConfig:
-    """The policy a preset trains (the same for both stages)."""
-    return PRESETS[preset]("base").policy

@@ -1,10 +1,8 @@
 """An exponential moving average of the policy's weights: the policy a run evaluates and saves.
 
-PPO's last few updates leave noise in the weights. Between two iterates of the shipped base's
-run, 16 iterations apart, 9 of the 46 clips flip between success and failure, and the mean of
-the two scored 4-9 points more than either at 1.0x and 1.25x (not at 1.5x; docs/results.md, "Shipped
-base"). Averaging the iterates as training goes does that at every evaluation, with no extra
-env-steps. The rollouts and the PPO update keep the raw weights (the average is not
+PPO's last few updates leave noise in the weights, and the mean of nearby iterates tracks
+better than either (docs/results.md, "The mean of two iterates"). Averaging the iterates as
+training goes does that at every evaluation, with no extra env-steps. The rollouts and the PPO update keep the raw weights (the average is not
 on-policy); the evaluation, the clip re-weighting, best.pt and the checkpoint's ``policy`` are
 the average's. The average starts at the weights it is made from, with no warm-up: from a
 random policy, 0.95^40 = 13% of a 0.95 average is still the initial weights after 40 updates.

@@ -69,14 +69,6 @@ class Dist:
         dist.gather_object(obj, out, dst=0)
         return out
 
-    def scatter_from_main(self, objs):
-        """Rank r receives objs[r] from rank 0."""
-        if not self.enabled:
-            return objs[0]
-        box = [None]
-        dist.scatter_object_list(box, objs if self.is_main else None, src=0)
-        return box[0]
-
     def barrier(self) -> None:
         if self.enabled:
             dist.barrier()

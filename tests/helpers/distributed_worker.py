@@ -23,10 +23,10 @@ def fixed_batch(envs: int, horizon: int = 4):
     """The same rollout on every rank (and in the single-process reference)."""
     from farm_warp.policy import ActorCritic
     from farm_warp.ppo import RolloutStorage
-    from farm_warp.training.presets import preset_policy
+    from farm_warp.training.presets import make_config
 
     torch.manual_seed(0)
-    policy = ActorCritic(preset_policy("small"), SHAPES, 69)
+    policy = ActorCritic(make_config("base", "small").policy, SHAPES, 69)
     g = torch.Generator().manual_seed(1)
     storage = RolloutStorage(horizon, envs, SHAPES, 69, torch.device("cpu"))
     for _ in range(horizon):
