@@ -16,7 +16,7 @@ from farm_warp.training.checkpoint import (
     policy_from_checkpoint,
     save_weights,
 )
-from farm_warp.training.presets import make_config, preset_policy
+from farm_warp.training.presets import PRESETS, make_config
 from farm_warp.training.runner import Trainer
 
 SHAPES = {"self": (358,), "targets": (15, 433), "terrain": (256,)}
@@ -31,7 +31,7 @@ def _trained_looking(moe: bool) -> ActorCritic:
     """A policy whose normalisers and experts are not at their initial values (those would hide
     a normalisation left out, or experts that never run)."""
     torch.manual_seed(0)
-    policy = ActorCritic(preset_policy("small"), SHAPES, 69, moe=moe).eval()
+    policy = ActorCritic(PRESETS["small"]("base").policy, SHAPES, 69, moe=moe).eval()
     policy.update_normalizers(_obs(64, 1))
     if moe:
         with torch.no_grad():

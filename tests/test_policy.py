@@ -8,7 +8,7 @@ import torch
 from farm_warp.policy import ActorCritic, BaseWeightsError, dea_assignment, speed_labels
 from farm_warp.policy.moe import top1_assignment, top2_assignment
 from farm_warp.ppo import PPO, PPOConfig, RolloutStorage
-from farm_warp.training.presets import preset_policy
+from farm_warp.training.presets import PRESETS
 
 SHAPES = {"self": (358,), "targets": (15, 433), "terrain": (256,)}
 
@@ -20,7 +20,7 @@ def _obs(n, seed=0):
 
 def _pair(preset="small", variant="res_moe"):
     torch.manual_seed(0)
-    cfg = preset_policy(preset)
+    cfg = PRESETS[preset]("base").policy
     cfg.moe.variant = variant
     base = ActorCritic(cfg, SHAPES, 69)
     moe = ActorCritic(cfg, SHAPES, 69, moe=True)
@@ -253,11 +253,11 @@ def test_full_moe_trains_the_base_too():
 
 
 def test_strict_loading_names_what_does_not_match():
-    small = ActorCritic(preset_policy("small"), SHAPES, 69)
-    paper_moe = ActorCritic(preset_policy("paper"), SHAPES, 69, moe=True)
+    small = ActorCritic(PRESETS["small"]("base").policy, SHAPES, 69)
+    paper_moe = ActorCritic(PRESETS["paper"]("base").policy, SHAPES, 69, moe=True)
     with pytest.raises(BaseWeightsError, match="shape mismatches"):
         paper_moe.load_base(small.state_dict())
-    small_moe = ActorCritic(preset_policy("small"), SHAPES, 69, moe=True)
+    small_moe = ActorCritic(PRESETS["small"]("base").policy, SHAPES, 69, moe=True)
     state = small.state_dict()
     missing = dict(state)
     del missing["actor.head.0.weight"]
@@ -279,7 +279,7 @@ def test_compiled_minibatch_loss_matches_eager():
     In float64, so that a difference means a different computation, not another summation order."""
     _, moe = _pair()
     moe.freeze_base()
-    base = ActorCritic(preset_policy("small"), SHAPES, 69)
+    base = ActorCritic(PRESETS["small"]("base").policy, SHAPES, 69)
     for policy, lambda_speed in ((base, 0.0), (moe, 1.0)):
         storage = _random_storage(policy, n=32)
         batch, _ = PPO(policy, PPOConfig(minibatches=2), torch.Generator()).prepare(storage, torch.zeros(32))

@@ -334,6 +334,7 @@ def test_cli_help_and_bad_input(tmp_path, capsys):
     # flags that would have no effect on this stage are refused, not dropped
     assert train_cli.main(["--speed", "1.5", "--quiet"]) == 2
     assert "--speed is the playback speed of --stage mine" in capsys.readouterr().err
+    (tmp_path / "base.pt").write_bytes(b"")  # present: the flag's misuse is the error, not the file
     assert train_cli.main(["--base-checkpoint", str(tmp_path / "base.pt"), "--quiet"]) == 2
     assert "a base run starts from a policy with --init-from" in capsys.readouterr().err
     assert (

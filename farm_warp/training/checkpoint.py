@@ -21,7 +21,7 @@ import torch
 from farm_warp import skeleton as sk
 from farm_warp.policy.actor_critic import ActorCritic
 from farm_warp.training.config import TrainConfig
-from farm_warp.utils.configs import from_dict, to_dict
+from farm_warp.utils.configs import from_dict
 from farm_warp.utils.io import atomic_path
 
 FORMAT = "farm_warp.checkpoint/1"
@@ -305,47 +305,11 @@ def average_checkpoints(ckpts: list[dict]) -> dict:
     return out
 
 
-# ---------------------------------------------------------------------------- a training run's state
-# ``trainer`` below is a training.runner.Trainer (not imported: the runner imports this module).
-def training_payload(trainer, ranks: list[dict]) -> dict:
-    """What a training checkpoint holds: enough for ``restore`` to continue exactly, and for
-    evaluate, export and ``init`` / ``fine_tune`` to rebuild the policy. ``ranks``: every
-    process's env state, noise generator and running episode returns."""
-    t = trainer
-    payload = {
-        "config": to_dict(t.cfg),
-        "policy": t.evaluated_policy.state_dict(),  # what evaluate, export and new runs load
-        "ppo": t.ppo.state_dict(),
-        "iteration": t.iteration,
-        "env_steps": t.env_steps,
-        "rng": {"torch": torch.get_rng_state()},
-        "ranks": ranks,
-        "obs_shapes": {k: list(v) for k, v in t.env.observation_shapes.items()},
-        "action_dim": sk.NUM_DOFS,
-        "is_moe": t.policy.is_moe,
-        "motion_specs": t.motion_specs,
-        "motion_manifest": t.manifest,
-        "validation_manifest": t.validation_manifest,
-        "base_checkpoint": t.base_checkpoint_path,
-        "base_fingerprint": t.base_fingerprint,
-        "train_seconds": t.train_seconds,
-        "eval_seconds": t.eval_seconds,
-        "checkpoint_seconds": t.checkpoint_seconds,
-        "monitor": t.monitor.state_dict() if t.monitor is not None else None,
-        "clip_weights": torch.as_tensor(t.clip_weights),
-        "best_score": list(t.best_score) if t.best_score is not None else None,
-        "eval": dict(t.last_eval),
-    }
-    if t.average is not None:  # the optimiser's own weights, which a resumed run continues from
-        payload["policy_train"] = t.policy.state_dict()
-    return payload
-
-
-def restore(trainer, ckpt: dict) -> None:
-    """Continue the run ``ckpt`` was saved from, exactly (same motions, same process count)."""
-    from farm_warp.policy.moe import load_strict
-
-    t = trainer
+# ---------------------------------------------------------------------------- starting from one
+# What a run checks of a checkpoint before it takes anything from it; the Trainer then loads what
+# it needs itself (Trainer.load_state_dict, Trainer's init and FARM starts).
+def check_resumable(ckpt: dict, manifest: list[dict]) -> None:
+    """A checkpoint that ``--resume`` can continue exactly on the motions of ``manifest``."""
     where = ckpt.get("path", "checkpoint")
     if ckpt.get("weights_only"):
         raise CheckpointError(
@@ -354,76 +318,30 @@ def restore(trainer, ckpt: dict) -> None:
             "run from its policy; resuming needs a training checkpoint",
         )
     saved = [(m["name"], m["sha256_16"]) for m in ckpt.get("motion_manifest", [])]
-    if saved != [(m["name"], m["sha256_16"]) for m in t.manifest]:
+    if saved != [(m["name"], m["sha256_16"]) for m in manifest]:
         raise CheckpointError(
             where,
             "was trained on other motions than the ones given now (the motion manifests "
             "differ); resume with the same motions",
         )
-    raw = "policy_train" if "policy_train" in ckpt else "policy"  # the raw weights, when it averaged
-    load_strict(t.policy, ckpt[raw], f"the checkpoint's {raw}")
-    if t.cfg.freezes_base:
-        t.policy.freeze_base()
-    t.ppo.load_state_dict(ckpt["ppo"])
-    t.iteration = int(ckpt["iteration"])
-    t.env_steps = int(ckpt["env_steps"])
-    t.train_seconds = float(ckpt.get("train_seconds", 0.0))
-    t.eval_seconds = float(ckpt.get("eval_seconds", 0.0))
-    t.checkpoint_seconds = float(ckpt.get("checkpoint_seconds", 0.0))
-    if t.monitor is not None and ckpt.get("monitor") is not None:
-        t.monitor.load_state_dict(ckpt["monitor"])
-    t.last_eval = dict(ckpt.get("eval") or {})
-    t.best_score = tuple(ckpt["best_score"]) if ckpt.get("best_score") is not None else None
-    if "clip_weights" in ckpt:
-        t.clip_weights = ckpt["clip_weights"].double().numpy()
-        t.env.set_clip_weights(t.clip_weights)
-    torch.set_rng_state(ckpt["rng"]["torch"])
-    ranks = ckpt["ranks"]
-    if len(ranks) == t.dist.world_size:  # the same number of processes: continue exactly
-        mine = ranks[t.dist.rank]
-        t.generator.set_state(mine["generator"])
-        t.env.load_state_dict(mine["env"])
-        t.episode_return.copy_(mine["episode_return"].to(t.device))
-    elif t.dist.is_main:
-        warnings.warn(
-            f"{where}: saved by {len(ranks)} processes, resumed by {t.dist.world_size}: the networks and "
-            "optimisers continue, the envs start new episodes",
-            stacklevel=3,
-        )
-    t.base_checkpoint_path = ckpt.get("base_checkpoint")
-    t.base_fingerprint = ckpt.get("base_fingerprint")
 
 
-def init_from(trainer, ckpt: dict) -> None:
-    """A new run from another run's policy and normalisers (a weights-only file will do), with a
-    fresh optimiser and episodes. The counters go on, so that minutes and env-steps count all the
-    training the policy has had."""
-    where = ckpt.get("path", "checkpoint")
-    if bool(ckpt.get("is_moe")) != trainer.policy.is_moe:
+def check_stage(ckpt: dict, trains_moe: bool) -> None:
+    """A policy a new run of this stage can start from (--init-from: the same kind of policy)."""
+    if bool(ckpt.get("is_moe")) != trains_moe:
         raise CheckpointError(
-            where,
+            ckpt.get("path", "checkpoint"),
             "is a MoE (FARM) checkpoint"
             if ckpt.get("is_moe")
             else "is a base checkpoint, and this run trains a MoE (fine-tune it instead)",
         )
-    load_policy_weights(trainer.policy, ckpt, hint=" (was it trained with another preset?)")
-    trainer.iteration = int(ckpt.get("iteration", 0))
-    trainer.env_steps = int(ckpt.get("env_steps", 0))
-    trainer.train_seconds = float(ckpt.get("train_seconds", 0.0))
 
 
-def load_base(trainer, base: dict) -> None:
-    """FARM's start: the base policy into the MoE policy's base; its fingerprint is recorded."""
+def check_base(base: dict, shapes: dict[str, tuple[int, ...]]) -> None:
+    """A base policy FARM can fine-tune in an env with these observation shapes."""
     where = base.get("path", "base checkpoint")
     if base.get("is_moe"):
         raise CheckpointError(where, "is a MoE (FARM) checkpoint; FARM fine-tunes a base-stage checkpoint")
-    shapes = trainer.env.observation_shapes
     base_shapes = {k: tuple(v) for k, v in base["obs_shapes"].items()}
     if base_shapes != shapes:
         raise CheckpointError(where, f"observation shapes {base_shapes} differ from this env's {shapes}")
-    try:
-        trainer.policy.load_base(base["policy"])
-    except ValueError as e:
-        raise CheckpointError(where, f"{e} (was it trained with another preset?)") from None
-    trainer.base_checkpoint_path = where
-    trainer.base_fingerprint = weights_fingerprint(base["policy"])

@@ -15,12 +15,22 @@ from farm_warp.motion.library import MotionLibrary
 from farm_warp.policy.actor_critic import ActorCritic
 from farm_warp.policy.moe import load_strict
 from farm_warp.ppo import PPO, RolloutStorage
-from farm_warp.training.checkpoint import Start, init_from, load_base, restore, save_checkpoint, training_payload
+from farm_warp.training.checkpoint import (
+    CheckpointError,
+    Start,
+    check_base,
+    check_resumable,
+    check_stage,
+    load_policy_weights,
+    save_checkpoint,
+    weights_fingerprint,
+)
 from farm_warp.training.config import TrainConfig
 from farm_warp.training.device_sums import DeviceSums
 from farm_warp.training.logger import RunLogger
 from farm_warp.training.monitor import score
 from farm_warp.training.weight_average import WeightAverage
+from farm_warp.utils.configs import to_dict
 from farm_warp.utils.distributed import SINGLE, Dist
 from farm_warp.utils.progress import progress_bar
 
@@ -65,7 +75,7 @@ class Trainer:
         if cfg.stage == "farm" and resume is None:
             if start is None or start.mode != "fine_tune":
                 raise ValueError("a FARM run starts from a base policy: Start.fine_tune(base checkpoint)")
-            load_base(self, start.checkpoint)
+            self._load_base(start.checkpoint)
         if cfg.freezes_base:
             self.policy.freeze_base()
         dist.broadcast_module(self.policy)
@@ -97,9 +107,9 @@ class Trainer:
         self._fresh_run = resume is None  # a resumed run evaluated its start already
         self._last_pass_full = True
         if resume is not None:
-            restore(self, resume)
+            self.load_state_dict(resume)
         elif start is not None and start.mode == "init":
-            init_from(self, start.checkpoint)
+            self._init_from(start.checkpoint)
         # The exploration noise is this run's setting, not a learnt weight: without this, the
         # buffer loaded from a checkpoint would silently override `--set policy.log_std=...`.
         self.policy.log_std.fill_(cfg.policy.log_std)
@@ -345,7 +355,7 @@ class Trainer:
         new_best, self._new_best = self._new_best, False  # on every rank: they decide saves together
         if not self.dist.is_main:
             return None
-        payload = training_payload(self, ranks)
+        payload = self.state_dict(ranks)
         ckpt_dir = self.out_dir / "checkpoints"
         path = save_checkpoint(ckpt_dir / "latest.pt", payload)
         if self.cfg.keep_checkpoints and self.iteration % self.cfg.checkpoint_every == 0:
@@ -353,6 +363,97 @@ class Trainer:
         if new_best:
             save_checkpoint(ckpt_dir / "best.pt", payload)
         return path
+
+    def state_dict(self, ranks: list[dict]) -> dict:
+        """What a training checkpoint holds: everything :meth:`load_state_dict` restores to
+        continue exactly, and what evaluate, export and new runs rebuild the policy from.
+        ``ranks``: every process's env state, noise generator and running episode returns."""
+        payload = {
+            "config": to_dict(self.cfg),
+            "policy": self.evaluated_policy.state_dict(),  # what evaluate, export and new runs load
+            "ppo": self.ppo.state_dict(),
+            "iteration": self.iteration,
+            "env_steps": self.env_steps,
+            "rng": {"torch": torch.get_rng_state()},
+            "ranks": ranks,
+            "obs_shapes": {k: list(v) for k, v in self.env.observation_shapes.items()},
+            "action_dim": sk.NUM_DOFS,
+            "is_moe": self.policy.is_moe,
+            "motion_specs": self.motion_specs,
+            "motion_manifest": self.manifest,
+            "validation_manifest": self.validation_manifest,
+            "base_checkpoint": self.base_checkpoint_path,
+            "base_fingerprint": self.base_fingerprint,
+            "train_seconds": self.train_seconds,
+            "eval_seconds": self.eval_seconds,
+            "checkpoint_seconds": self.checkpoint_seconds,
+            "monitor": self.monitor.state_dict() if self.monitor is not None else None,
+            "clip_weights": torch.as_tensor(self.clip_weights),
+            "best_score": list(self.best_score) if self.best_score is not None else None,
+            "eval": dict(self.last_eval),
+        }
+        if self.average is not None:  # the optimiser's own weights, which a resumed run continues from
+            payload["policy_train"] = self.policy.state_dict()
+        return payload
+
+    def load_state_dict(self, ckpt: dict) -> None:
+        """Continue the run ``ckpt`` was saved from, exactly (same motions, same process count;
+        with another process count the networks and optimisers continue, the envs start anew).
+        The weight average, made after this, takes its own weights from ``ckpt`` too."""
+        check_resumable(ckpt, self.manifest)
+        raw = "policy_train" if "policy_train" in ckpt else "policy"  # the raw weights, when it averaged
+        load_strict(self.policy, ckpt[raw], f"the checkpoint's {raw}")
+        if self.cfg.freezes_base:
+            self.policy.freeze_base()
+        self.ppo.load_state_dict(ckpt["ppo"])
+        self.iteration = int(ckpt["iteration"])
+        self.env_steps = int(ckpt["env_steps"])
+        self.train_seconds = float(ckpt.get("train_seconds", 0.0))
+        self.eval_seconds = float(ckpt.get("eval_seconds", 0.0))
+        self.checkpoint_seconds = float(ckpt.get("checkpoint_seconds", 0.0))
+        if self.monitor is not None and ckpt.get("monitor") is not None:
+            self.monitor.load_state_dict(ckpt["monitor"])
+        self.last_eval = dict(ckpt.get("eval") or {})
+        self.best_score = tuple(ckpt["best_score"]) if ckpt.get("best_score") is not None else None
+        if "clip_weights" in ckpt:
+            self.clip_weights = ckpt["clip_weights"].double().numpy()
+            self.env.set_clip_weights(self.clip_weights)
+        torch.set_rng_state(ckpt["rng"]["torch"])
+        ranks = ckpt["ranks"]
+        if len(ranks) == self.dist.world_size:  # the same number of processes: continue exactly
+            mine = ranks[self.dist.rank]
+            self.generator.set_state(mine["generator"])
+            self.env.load_state_dict(mine["env"])
+            self.episode_return.copy_(mine["episode_return"].to(self.device))
+        elif self.dist.is_main:
+            warnings.warn(
+                f"{ckpt.get('path', 'checkpoint')}: saved by {len(ranks)} processes, resumed by "
+                f"{self.dist.world_size}: the networks and optimisers continue, the envs start new episodes",
+                stacklevel=3,
+            )
+        self.base_checkpoint_path = ckpt.get("base_checkpoint")
+        self.base_fingerprint = ckpt.get("base_fingerprint")
+
+    def _init_from(self, ckpt: dict) -> None:
+        """A new run from another run's policy and normalisers (a weights-only file will do), with
+        a fresh optimiser and episodes. The counters go on, so that minutes and env-steps count
+        all the training the policy has had."""
+        check_stage(ckpt, self.policy.is_moe)
+        load_policy_weights(self.policy, ckpt, hint=" (was it trained with another preset?)")
+        self.iteration = int(ckpt.get("iteration", 0))
+        self.env_steps = int(ckpt.get("env_steps", 0))
+        self.train_seconds = float(ckpt.get("train_seconds", 0.0))
+
+    def _load_base(self, base: dict) -> None:
+        """FARM's start: the base policy into the MoE policy's base; its fingerprint is recorded."""
+        check_base(base, self.env.observation_shapes)
+        where = base.get("path", "base checkpoint")
+        try:
+            self.policy.load_base(base["policy"])
+        except ValueError as e:
+            raise CheckpointError(where, f"{e} (was it trained with another preset?)") from None
+        self.base_checkpoint_path = where
+        self.base_fingerprint = weights_fingerprint(base["policy"])
 
     def _make_average(self, resume: dict | None) -> WeightAverage | None:
         """The weight average (cfg.weight_average_decay), made after the policy is loaded; a resumed

@@ -1,11 +1,12 @@
 """An exponential moving average of the policy's weights: the policy a run evaluates and saves.
 
-PPO's last few updates leave noise in the weights, and the mean of nearby iterates tracks
-better than either (docs/results.md, "The mean of two iterates"). Averaging the iterates as
-training goes does that at every evaluation, with no extra env-steps. The rollouts and the PPO update keep the raw weights (the average is not
-on-policy); the evaluation, the clip re-weighting, best.pt and the checkpoint's ``policy`` are
-the average's. The average starts at the weights it is made from, with no warm-up: from a
-random policy, 0.95^40 = 13% of a 0.95 average is still the initial weights after 40 updates.
+PPO's last few updates leave noise in the weights, and the mean of nearby iterates tracks better
+than either (docs/results.md, "The mean of two iterates"). Averaging the iterates as training
+goes does that at every evaluation, with no extra env-steps. The rollouts and the PPO update
+keep the raw weights (the average is not on-policy); the evaluation, the clip re-weighting,
+best.pt and the checkpoint's ``policy`` are the average's. The average starts at the weights it
+is made from, with no warm-up: from a random policy, 0.95^40 = 13% of a 0.95 average is still
+the initial weights after 40 updates.
 """
 
 from __future__ import annotations
