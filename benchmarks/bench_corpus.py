@@ -23,8 +23,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import default_device, device_name, emit, synchronize  # noqa: E402
 
+from farm_warp.motion.selection import select_clips  # noqa: E402
 from farm_warp.motion.sources import load_motions  # noqa: E402
-from farm_warp.train import choose_clips  # noqa: E402
 from farm_warp.training.presets import make_config  # noqa: E402
 from farm_warp.training.runner import Trainer  # noqa: E402
 from farm_warp.utils.cli import Parser  # noqa: E402
@@ -57,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = p.parse_args(argv)
     library = load_motions(args.motions, device=args.device, progress=False)
-    train, validation = choose_clips(library, None, args.split)
+    train, validation = select_clips(library, split_path=args.split)
     cfg = make_config("base", args.preset, num_envs=args.num_envs, bf16=args.bf16)
     cfg.evaluation.every = args.eval_every
     cfg.evaluation.sample_clips = args.sample_clips

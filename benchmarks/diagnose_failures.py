@@ -39,9 +39,9 @@ from farm_warp.evaluation.rollout import (  # noqa: E402
     clip_frames,
     play_clips,
 )
+from farm_warp.motion.selection import clip_names  # noqa: E402
 from farm_warp.motion.sources import load_motions  # noqa: E402
 from farm_warp.training.checkpoint import checkpoint_config, load_checkpoint, policy_from_checkpoint  # noqa: E402
-from farm_warp.training.mining import clip_names  # noqa: E402
 from farm_warp.training.monitor import summary_values  # noqa: E402
 from farm_warp.utils.cli import Parser, non_negative_int, positive_float, positive_int  # noqa: E402
 

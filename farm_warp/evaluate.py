@@ -135,6 +135,7 @@ def run(args) -> int:
     from farm_warp.articulation.humanoid import resolve_device
     from farm_warp.evaluation import report
     from farm_warp.evaluation.rollout import ClipEvaluator, ObservationMismatch
+    from farm_warp.motion.selection import select_clips
     from farm_warp.motion.sources import load_motions
     from farm_warp.training.checkpoint import check_pair, checkpoint_config, load_checkpoint, policy_from_checkpoint
     from farm_warp.utils.io import write_text_atomic
@@ -148,18 +149,7 @@ def run(args) -> int:
     ckpts = [load_checkpoint(c) for c in args.checkpoint]
     specs = args.motions or ["embedded"]
     motions = load_motions(specs, device=device, progress=progress)  # datasets named as training names them
-    if args.clips or args.skip_clips:
-        from farm_warp.training.mining import clip_names
-
-        keep = clip_names(args.clips) if args.clips else motions.names
-        skip = set(clip_names(args.skip_clips)) if args.skip_clips else set()
-        unknown = sorted(skip - set(motions.names))
-        if unknown:
-            raise ValueError(f"--skip-clips: not in the motions: {unknown}")
-        keep = [n for n in keep if n not in skip]
-        if not keep:
-            raise ValueError("--clips / --skip-clips leave no clip to evaluate")
-        motions = motions.select(keep)
+    motions, _ = select_clips(motions, args.clips, args.skip_clips)  # --split labels the clips, below
     split_of = None
     if args.split:
         from farm_warp.motion.splits import read_split

@@ -253,6 +253,7 @@ def run(args, dist, device: str | None) -> int:
 
 def run_mining(args, dist, device: str, out: Path, progress: bool) -> int:
     """--stage mine: the base plays every clip at --speed; the clips it fails are listed."""
+    from farm_warp.motion.selection import select_clips
     from farm_warp.motion.sources import load_motions
     from farm_warp.training.checkpoint import load_checkpoint
     from farm_warp.training.mining import mine
@@ -264,7 +265,7 @@ def run_mining(args, dist, device: str, out: Path, progress: bool) -> int:
     refuse_training_flags_when_mining(args)
     ckpt = load_checkpoint(args.base_checkpoint)
     motions = load_motions(args.motions or ckpt.get("motion_specs") or None, device=device, progress=progress)
-    motions, _ = choose_clips(motions, args.clips, args.split)
+    motions, _ = select_clips(motions, args.clips, split_path=args.split)
     path = out / "mined_clips.json"
     report = mine(ckpt, motions, device, path, speed=args.speed, progress=progress, physics=args.physics)
     print(
@@ -352,11 +353,12 @@ def run_config(args, device: str, out: Path):
 
 def run_motions(args, specs, start, device: str, progress: bool):
     """The training and validation clips: a resumed run's own, else --clips / --split's."""
+    from farm_warp.motion.selection import select_clips
     from farm_warp.motion.sources import load_motions
 
     motions = load_motions(specs, device=device, progress=progress)
     if start is None or start.mode != "resume":
-        return choose_clips(motions, args.clips, args.split)
+        return select_clips(motions, args.clips, split_path=args.split)
     if args.split or args.clips:
         given = "--split" if args.split else "--clips"
         raise ValueError(
@@ -369,30 +371,6 @@ def run_motions(args, specs, start, device: str, progress: bool):
     if names and motions.names != names:  # e.g. a run trained on a subset of its motions
         motions = motions.select(names)
     return motions, validation
-
-
-def choose_clips(motions, clips: list[str] | None, split_path: str | None):
-    """The training clips (``--clips``, within the split's training clips with ``--split``) and
-    the validation clips (the split's; None without one)."""
-    from farm_warp.motion.splits import read_split
-    from farm_warp.training.mining import clip_names
-
-    if split_path is None:
-        return (motions.select(clip_names(clips)) if clips else motions), None
-    split = read_split(split_path)
-    split.check(motions.names)
-    names = split.train
-    if clips:
-        wanted = clip_names(clips)
-        held_out = [n for n in wanted if split.label(n) == "validation"]
-        if held_out:
-            raise ValueError(
-                f"--clips names validation clips of {split_path}: {held_out[:8]} (train on the "
-                "split's training clips only)"
-            )
-        names = wanted
-    validation = motions.select(split.validation) if split.validation else None
-    return motions.select(names), validation
 
 
 def refuse_training_flags_when_mining(args) -> None:

@@ -16,7 +16,10 @@ import warp as wp
 from farm_warp.kernels.math import quat_angle
 from farm_warp.skeleton import NUM_BODIES
 
-NUM_TERMS = 6  # pos, rot, vel, ang_vel, height, power (the last one negative)
+# The reward's terms, in the order the kernel writes them (the power term is the negative one);
+# the logged names (reward/<term>) and info["reward_terms"] columns follow this tuple.
+TERMS = ("pos", "rot", "vel", "ang_vel", "root_height", "power")
+NUM_TERMS = len(TERMS)
 
 
 @wp.struct

@@ -68,28 +68,3 @@ def mine_with_policy(
     }
     write_text_atomic(out_path, json.dumps(report, indent=2) + "\n")
     return report
-
-
-def clip_names(items: list[str]) -> list[str]:
-    """--clips values: clip names, or JSON files holding a list of names (a mining report)."""
-    names: list[str] = []
-    for item in items:
-        names += read_clip_list(item) if item.endswith(".json") else [item]
-    return names
-
-
-def read_clip_list(path: str | Path) -> list[str]:
-    """Clip names from a mining report (or a plain JSON list of names)."""
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ValueError(f"{path}: no such clip list") from None
-    except (OSError, json.JSONDecodeError) as e:
-        raise ValueError(f"{path}: not a JSON clip list ({e})") from None
-    names = data.get("clips") if isinstance(data, dict) else data
-    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
-        raise ValueError(f"{path}: expected a list of clip names (or a mining report with 'clips')")
-    if not names:
-        raise ValueError(f"{path}: the clip list is empty (did the base policy fail no clip at the mining speed?)")
-    return names

@@ -11,6 +11,7 @@ import torch
 
 from farm_warp import skeleton as sk
 from farm_warp.env import TrackingEnv
+from farm_warp.kernels import rewards as reward_kernels
 from farm_warp.motion.library import MotionLibrary
 from farm_warp.policy.actor_critic import ActorCritic
 from farm_warp.policy.moe import load_strict
@@ -34,7 +35,6 @@ from farm_warp.utils.configs import to_dict
 from farm_warp.utils.distributed import SINGLE, Dist
 from farm_warp.utils.progress import progress_bar
 
-REWARD_TERMS = ("pos", "rot", "vel", "ang_vel", "root_height", "power")
 RANK_SEED_STRIDE = 1000  # rank r draws its action noise from seed + 1000 r
 
 
@@ -325,7 +325,7 @@ class Trainer:
             "episode/success": totals["success"] / episodes,
             "episode/return": totals["return"] / episodes,
         }
-        for name, v in zip(REWARD_TERMS, totals["terms"], strict=True):
+        for name, v in zip(reward_kernels.TERMS, totals["terms"], strict=True):
             values[f"reward/{name}"] = v / n
         if policy.is_moe:
             for k, count in enumerate(totals["usage"]):
