@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from farm_warp.motion.clip import MotionFileError
-from farm_warp.utils.cli import MOTION_SOURCES, Parser, add_physics_flag, early_problem, positive_float
+from farm_warp.utils.cli import MOTION_SOURCES, Parser, add_physics_flag, positive_float, refused_early
 
 
 def cmd_import(args) -> int:
@@ -233,11 +233,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     sources = getattr(args, "paths", None) or getattr(args, "motions", None)
-    problem = early_problem(
-        motions=[sources] if isinstance(sources, str) else sources, device=getattr(args, "device", None)
-    )
-    if problem:
-        print(f"error: {problem}", file=sys.stderr)
+    if refused_early(motions=[sources] if isinstance(sources, str) else sources, device=getattr(args, "device", None)):
         return 2
     from farm_warp import quiet_warp
 

@@ -30,7 +30,7 @@ from pathlib import Path
 
 from farm_warp.motion.clip import MotionFileError
 from farm_warp.training.checkpoint import CheckpointError
-from farm_warp.utils.cli import MOTION_SOURCES, Parser, add_physics_flag, early_problem, positive_float, positive_int
+from farm_warp.utils.cli import MOTION_SOURCES, Parser, add_physics_flag, positive_float, positive_int, refused_early
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -110,14 +110,12 @@ def _labels(paths: list[str]) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    problem = early_problem(
+    if refused_early(
         checkpoints={"--checkpoint": args.checkpoint},
         motions=args.motions,
         files={"--split": args.split},
         device=args.device,
-    )
-    if problem:
-        print(f"error: {problem}", file=sys.stderr)
+    ):
         return 2
     from farm_warp import quiet_warp
 

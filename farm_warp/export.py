@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 
 from farm_warp.training.checkpoint import CheckpointError
-from farm_warp.utils.cli import Parser, early_problem
+from farm_warp.utils.cli import Parser, refused_early
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -56,9 +56,7 @@ def main(argv: list[str] | None = None) -> int:
         p.error("nothing to export: give --weights OUT.pt and/or --onnx OUT.onnx")
     if args.critic_apart and not args.weights:
         p.error("--critic-apart splits a --weights file: give --weights OUT.pt")
-    problem = early_problem(checkpoints={"--checkpoint": args.checkpoint})
-    if problem:
-        print(f"error: {problem}", file=sys.stderr)
+    if refused_early(checkpoints={"--checkpoint": args.checkpoint}):
         return 2
     from farm_warp import quiet_warp
     from farm_warp.training.checkpoint import (

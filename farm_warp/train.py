@@ -39,11 +39,11 @@ from farm_warp.utils.cli import (
     MOTION_SOURCES,
     Parser,
     add_physics_flag,
-    early_problem,
     fraction,
     non_negative_int,
     positive_float,
     positive_int,
+    refused_early,
 )
 from farm_warp.utils.progress import announce_build
 
@@ -167,14 +167,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    problem = early_problem(
+    if refused_early(
         checkpoints={"--resume": args.resume, "--init-from": args.init_from, "--base-checkpoint": args.base_checkpoint},
         motions=args.motions,
         files={"--split": args.split},
         device=args.device,
-    )
-    if problem:
-        print(f"error: {problem}", file=sys.stderr)
+    ):
         return 2
     from farm_warp import quiet_warp
     from farm_warp.utils.distributed import init_from_env, shutdown

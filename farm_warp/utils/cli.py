@@ -76,15 +76,23 @@ def add_physics_flag(p: argparse.ArgumentParser, default: str) -> None:
     )
 
 
-def early_problem(
+def refused_early(
     checkpoints: dict[str, list[str] | str | None] | None = None,
     motions: list[str] | None = None,
     files: dict[str, str | None] | None = None,
     device: str | None = None,
-) -> str | None:
-    """What is wrong with the command line's paths and device, found before the heavy imports
-    (torch's CUDA, Warp, Newton): a missing checkpoint, motion source or file, a malformed device.
-    The full checks still run later; this only makes the common mistakes cost no wait."""
+) -> bool:
+    """Whether the command line's paths or device are wrong, said in one line ("error: ...")
+    before the heavy imports (Warp's start-up, Newton, MuJoCo Warp): a missing checkpoint, motion
+    source or file, a malformed device. The full checks still run later; this only makes the
+    common mistakes cost no wait. The caller then exits with 2."""
+    problem = _early_problem(checkpoints, motions, files, device)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+    return problem is not None
+
+
+def _early_problem(checkpoints, motions, files, device) -> str | None:
     from pathlib import Path
 
     for flag, paths in (checkpoints or {}).items():
