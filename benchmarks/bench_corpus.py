@@ -27,7 +27,7 @@ from farm_warp.motion.selection import select_clips  # noqa: E402
 from farm_warp.motion.sources import load_motions  # noqa: E402
 from farm_warp.training.presets import make_config  # noqa: E402
 from farm_warp.training.runner import Trainer  # noqa: E402
-from farm_warp.utils.cli import Parser  # noqa: E402
+from farm_warp.utils.cli import Parser, add_physics_flag  # noqa: E402
 
 
 def timed_once(fn, device: str) -> float:
@@ -49,9 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--eval-every", type=int, default=10)
     p.add_argument("--full-every", type=int, default=5)
     p.add_argument("--bf16", action="store_true")
-    p.add_argument(
-        "--physics", default="auto", choices=("auto", "mujoco_warp", "mujoco_c"), help="engine (default auto)"
-    )
+    add_physics_flag(p, "auto")
     p.add_argument(
         "--skip-full", action="store_true", help="stop after the sampled pass (a CPU's full pass takes long)"
     )
@@ -62,13 +60,13 @@ def main(argv: list[str] | None = None) -> int:
     cfg.evaluation.every = args.eval_every
     cfg.evaluation.sample_clips = args.sample_clips
     cfg.evaluation.full_every = args.full_every
-    cfg.env.sim.physics = args.physics
+    cfg.env.sim.physics = args.physics or "auto"
     record = {
         "bench": "corpus",
         "device": args.device,
         "device_name": device_name(args.device),
         "preset": args.preset,
-        "physics": args.physics,
+        "physics": args.physics or "auto",
         "envs": cfg.env.num_envs,
         "train_clips": train.num_clips,
         "validation_clips": validation.num_clips if validation is not None else 0,

@@ -28,7 +28,7 @@ from common import default_device, device_name, emit, timed  # noqa: E402
 from farm_warp import skeleton as sk  # noqa: E402
 from farm_warp.env import EnvConfig, TrackingEnv  # noqa: E402
 from farm_warp.motion.sources import load_motions  # noqa: E402
-from farm_warp.utils.cli import Parser  # noqa: E402
+from farm_warp.utils.cli import Parser, add_physics_flag  # noqa: E402
 
 
 def torch_obs_reward(env: TrackingEnv):
@@ -66,9 +66,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--steps", type=int, default=None)
     parser.add_argument("--motions", nargs="*", help="motion sources (default: the embedded clips)")
     parser.add_argument("--no-compile", action="store_true", help="skip the torch.compile comparison")
-    parser.add_argument(
-        "--physics", default="auto", choices=("auto", "mujoco_warp", "mujoco_c"), help="engine (default auto)"
-    )
+    add_physics_flag(parser, "auto")
     args = parser.parse_args(argv)
     gpu = args.device.startswith("cuda")
     sizes = args.envs or ([1024, 4096, 16384] if gpu else [16])
@@ -76,7 +74,7 @@ def main(argv: list[str] | None = None) -> None:
     motions = load_motions(args.motions, device=args.device, progress=False)
     for n in sizes:
         cfg = EnvConfig(num_envs=n, check_actions=False)
-        cfg.sim.physics = args.physics
+        cfg.sim.physics = args.physics or "auto"
         env = TrackingEnv(cfg, motions, args.device)
         actions = torch.empty(n, sk.NUM_DOFS, device=env.torch_device)
 

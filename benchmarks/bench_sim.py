@@ -27,6 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import default_device, device_name, emit, timed  # noqa: E402
 
 from farm_warp.articulation import HumanoidWorlds, SimConfig, standing_height  # noqa: E402
+from farm_warp.articulation.config import PHYSICS  # noqa: E402
 from farm_warp.articulation.humanoid import ASSET  # noqa: E402
 from farm_warp.utils.cli import Parser  # noqa: E402
 
@@ -167,7 +168,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--physics",
         nargs="*",
-        choices=("mujoco_warp", "mujoco_c"),
+        choices=PHYSICS[1:],  # the engines themselves, not auto
         help="engines (default: mujoco_warp on a GPU, both on a CPU)",
     )
     parser.add_argument("--threads", type=int, default=0, help="mujoco_c: threads (default 0: every core)")
@@ -206,11 +207,12 @@ def main(argv: list[str] | None = None) -> None:
                 "env_steps_per_s": round(ours, 1),
                 "physics_steps_per_s": round(ours * cfg.substeps, 1),
             }
-            if physics == "mujoco_c":
-                record["threads"] = HumanoidWorlds(1, "cpu", cfg).c_engine.threads
+            c_worlds = HumanoidWorlds(1, "cpu", cfg) if physics == "mujoco_c" else None  # its model and threads
+            if c_worlds is not None:
+                record["threads"] = c_worlds.c_engine.threads
             if not args.no_raw:
-                if physics == "mujoco_c":
-                    raw = bench_raw_c(n, steps, HumanoidWorlds(1, "cpu", cfg))
+                if c_worlds is not None:
+                    raw = bench_raw_c(n, steps, c_worlds)
                 else:
                     ref = HumanoidWorlds(1, args.device, SimConfig(use_graph=False, physics=physics))
                     raw = bench_raw(n, args.device, steps, cfg, ref)

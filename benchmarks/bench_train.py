@@ -35,7 +35,7 @@ from farm_warp.motion.sources import load_motions  # noqa: E402
 from farm_warp.training.checkpoint import Start, load_checkpoint  # noqa: E402
 from farm_warp.training.presets import make_config  # noqa: E402
 from farm_warp.training.runner import Trainer  # noqa: E402
-from farm_warp.utils.cli import Parser  # noqa: E402
+from farm_warp.utils.cli import Parser, add_physics_flag  # noqa: E402
 
 
 def update_flops(trainer: Trainer) -> float:
@@ -239,9 +239,7 @@ def main(argv: list[str] | None = None) -> None:
         help="add the update's top CUDA kernels by GPU time (torch.profiler) to each line",
     )
     parser.add_argument("--motions", nargs="*")
-    parser.add_argument(
-        "--physics", default="auto", choices=("auto", "mujoco_warp", "mujoco_c"), help="engine (default auto)"
-    )
+    add_physics_flag(parser, "auto")
     parser.add_argument("--distributed", action="store_true", help="data-parallel scaling over --gpus")
     parser.add_argument("--gpus", type=int, nargs="*", default=[1, 2], help="GPU counts for --distributed")
     parser.add_argument("--rank-worker", action="store_true", help=argparse.SUPPRESS)  # one torchrun rank
@@ -284,7 +282,7 @@ def run_cases(
     gpu = args.device.startswith("cuda")
     base_cfg = make_config("base", preset, num_envs=envs)
     base_cfg.evaluation.every = 0
-    base_cfg.env.sim.physics = args.physics
+    base_cfg.env.sim.physics = args.physics or "auto"
     base_trainer = Trainer(base_cfg, motions, args.device, tmp / "base", progress=False)
     base_trainer.save()
     base_ckpt = load_checkpoint(tmp / "base")
@@ -296,7 +294,7 @@ def run_cases(
                 continue  # new row counts every minibatch: TrainConfig refuses to compile them
             cfg = make_config(stage, preset, num_envs=envs, bf16=precision == "bf16")
             cfg.evaluation.every = 0  # throughput only
-            cfg.env.sim.physics = args.physics
+            cfg.env.sim.physics = args.physics or "auto"
             cfg.ppo.compile = compiled
             if recipe is not None:
                 cfg.ppo.epochs, cfg.ppo.minibatches = recipe

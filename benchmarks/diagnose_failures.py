@@ -43,7 +43,7 @@ from farm_warp.motion.selection import clip_names  # noqa: E402
 from farm_warp.motion.sources import load_motions  # noqa: E402
 from farm_warp.training.checkpoint import checkpoint_config, load_checkpoint, policy_from_checkpoint  # noqa: E402
 from farm_warp.training.monitor import summary_values  # noqa: E402
-from farm_warp.utils.cli import Parser, non_negative_int, positive_float, positive_int  # noqa: E402
+from farm_warp.utils.cli import Parser, add_physics_flag, non_negative_int, positive_float, positive_int  # noqa: E402
 
 
 def _shares(results) -> dict[str, float]:
@@ -106,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--perturb-repeats", type=positive_int, default=8, help="seeds per weight scale")
     p.add_argument("--device", default=None)
-    p.add_argument("--physics", choices=("auto", "mujoco_warp", "mujoco_c"), help="engine (default: the checkpoint's)")
+    add_physics_flag(p, "the checkpoint's")
     args = p.parse_args(argv)
     device = args.device or default_device()
     ckpt = load_checkpoint(args.checkpoint)

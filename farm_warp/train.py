@@ -295,8 +295,6 @@ def run_config(args, device: str, out: Path):
                 set_seed(cfg, args.seed)
             if args.bf16:
                 cfg.ppo.bf16 = True
-            if args.physics:  # e.g. a GPU policy trained on on MuJoCo's C engine
-                cfg.env.sim.physics = args.physics
             if args.num_envs:  # new episodes anyway: any count, same minibatch size
                 set_num_envs(cfg, args.num_envs)
         if args.iterations:
@@ -328,14 +326,14 @@ def run_config(args, device: str, out: Path):
         )
         if base_cfg is not None:  # the experts copy the base's transformer: its sizes, whatever the preset
             cfg.policy = dataclasses.replace(base_cfg.policy, moe=cfg.policy.moe)
-        if args.physics:
-            cfg.env.sim.physics = args.physics
         specs = args.motions or (base or {}).get("motion_specs") or None
     if args.base_checkpoint and cfg.stage == "base":
         raise ValueError(
             "--base-checkpoint is the base policy of --stage mine and farm; a base run starts "
             "from a policy with --init-from"
         )
+    if args.physics:  # --resume refused another engine above (refuse_ignored_config_flags)
+        cfg.env.sim.physics = args.physics
     apply_overrides(cfg, args.overrides)
     if args.eval_every is not None:
         cfg.evaluation.every = args.eval_every

@@ -8,6 +8,7 @@ import torch
 
 from farm_warp import skeleton as sk
 from farm_warp.articulation import HumanoidWorlds, SimConfig
+from farm_warp.articulation.config import resolve_physics
 from farm_warp.articulation.humanoid import COORDS_PER_WORLD, DOFS_PER_WORLD
 
 
@@ -147,6 +148,9 @@ def test_c_engine_is_refused_by_name_where_it_cannot_run():
         SimConfig(physics="bullet").validate()
     with pytest.raises(ValueError, match="cpu_threads"):
         SimConfig(cpu_threads=-1).validate()
+    with pytest.raises(ValueError, match="runs on the CPU only"):
+        resolve_physics("mujoco_c", on_cuda=True)
+    assert resolve_physics("auto", on_cuda=True) == "mujoco_warp" and resolve_physics("auto", False) == "mujoco_c"
     if torch.cuda.is_available():
         with pytest.raises(ValueError, match="runs on the CPU only"):
             HumanoidWorlds(1, "cuda", SimConfig(physics="mujoco_c"))

@@ -4,19 +4,22 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, get_args
 
 Physics = Literal["auto", "mujoco_warp", "mujoco_c"]
-PHYSICS: tuple[str, ...] = ("auto", "mujoco_warp", "mujoco_c")
+PHYSICS: tuple[str, ...] = get_args(Physics)
 
 
 def resolve_physics(physics: str, on_cuda: bool) -> str:
-    """``auto``: MuJoCo Warp on a GPU, MuJoCo's C engine on a CPU (the same trajectories to
-    1e-4 m, docs/results.md, and 30-70x faster there)."""
+    """The engine ``physics`` names on this device. ``auto``: MuJoCo Warp on a GPU, MuJoCo's C
+    engine on a CPU (the same trajectories to under 1e-6 m per control step, and the env step
+    5-7x faster there; docs/results.md, "Sim2sim"). The C engine on a GPU is refused by name."""
     if physics not in PHYSICS:
         raise ValueError(f"SimConfig.physics must be one of {', '.join(PHYSICS)}, got {physics!r}")
     if physics == "auto":
         return "mujoco_warp" if on_cuda else "mujoco_c"
+    if physics == "mujoco_c" and on_cuda:
+        raise ValueError("SimConfig.physics 'mujoco_c' (MuJoCo's C engine) runs on the CPU only; use 'mujoco_warp'")
     return physics
 
 

@@ -122,11 +122,6 @@ class HumanoidWorlds:
             raise RuntimeError("unexpected Newton model layout: worlds are not contiguous")
 
         self.physics = resolve_physics(config.physics, self.device.is_cuda)
-        if self.physics == "mujoco_c" and self.device.is_cuda:
-            raise ValueError(
-                f"SimConfig.physics 'mujoco_c' (MuJoCo's C engine) runs on the CPU only; on {self.device} "
-                "use 'mujoco_warp'"
-            )
         on_c = self.physics == "mujoco_c"
         # On the C path Newton converts the model (template world) and steps nothing itself.
         self.solver = SolverMuJoCo(
@@ -194,16 +189,14 @@ class HumanoidWorlds:
         self._reset_qd = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
 
         self._make_views()
-        self._graph = capture_graph(self.simulate, dev) if config.use_graph and self.capturable else None
-        self.stand_all()
-
-    @property
-    def arrays(self) -> WorldArrays:
-        """The Warp arrays of the worlds' state for kernels outside this class (the env's step)."""
         s0 = self.state_0
-        return WorldArrays(
+        # What kernels outside this class read and write (the env's step): the same arrays after
+        # every control step, since an even number of substeps swaps the state buffers back.
+        self.arrays = WorldArrays(
             s0.joint_q, s0.joint_qd, s0.body_q, s0.body_qd, self._body_lin_vel, self._action_offset, self._power
         )
+        self._graph = capture_graph(self.simulate, dev) if config.use_graph and self.capturable else None
+        self.stand_all()
 
     def stand_all(self) -> None:
         """Every world in the zero pose at rest, soles just above the ground, solver buffers cleared."""
@@ -302,9 +295,7 @@ class HumanoidWorlds:
                 c.store(step, s1.joint_q, s1.joint_qd, com, COORDS_PER_WORLD, DOFS_PER_WORLD)
                 self._pd_torques(s1)
             c.store(c.steps - 1, s0.joint_q, s0.joint_qd, com, COORDS_PER_WORLD, DOFS_PER_WORLD)
-        import newton
-
-        newton.eval_fk(self.model, s0.joint_q, s0.joint_qd, s0)
+        self._forward_kinematics(None)  # MuJoCo's body poses stay in the rollout: Newton's FK
 
     def _update_body_velocities(self) -> None:
         wp.launch(
@@ -435,10 +426,14 @@ class HumanoidWorlds:
         self._eval_fk(mask[: self.num_worlds])
 
     def _eval_fk(self, mask: wp.array | None) -> None:
+        self._forward_kinematics(mask)
+        self._update_body_velocities()
+
+    def _forward_kinematics(self, mask: wp.array | None) -> None:
+        """Body poses and COM velocities of the (masked) worlds from joint_q / joint_qd."""
         import newton
 
         newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0, mask=mask)
-        self._update_body_velocities()
 
     def _ids(self, env_ids) -> torch.Tensor:
         t = torch.as_tensor(env_ids, device=self.torch_device)

@@ -35,7 +35,6 @@ class MuJoCoCStepper:
         import mujoco
         from mujoco import rollout
 
-        self._mujoco = mujoco
         m = self.mj_model = mj_model
         m.opt.timestep = physics_dt
         # MuJoCo Warp raises the solver tolerance to 1e-6 for float32 (its io.put_model); the
@@ -113,6 +112,3 @@ class MuJoCoCStepper:
             outputs=[joint_q, joint_qd],
             device="cpu",
         )
-
-    def close(self) -> None:
-        self._pool.close()

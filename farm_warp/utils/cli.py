@@ -62,14 +62,14 @@ MOTION_SOURCES = (
     "DeepMimic .txt files or folders of them, or 'embedded'"
 )
 
-PHYSICS_CHOICES = ("auto", "mujoco_warp", "mujoco_c")  # articulation/config.py's PHYSICS, without its imports
-
 
 def add_physics_flag(p: argparse.ArgumentParser, default: str) -> None:
     """--physics: the engine that steps the worlds (``default`` says what applies without it)."""
+    from farm_warp.articulation.config import PHYSICS  # a plain dataclass module: no Warp
+
     p.add_argument(
         "--physics",
-        choices=PHYSICS_CHOICES,
+        choices=PHYSICS,
         help="the engine that steps the simulation: mujoco_warp (MuJoCo Warp, cuda or cpu), mujoco_c "
         "(MuJoCo's C engine, cpu only, many times faster there), auto (mujoco_warp on cuda, mujoco_c "
         f"on cpu) (default: {default})",
