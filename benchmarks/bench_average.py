@@ -23,7 +23,8 @@ from common import default_device, device_name, emit  # noqa: E402
 
 from farm_warp.evaluation.rollout import ClipEvaluator  # noqa: E402
 from farm_warp.motion.sources import load_motions  # noqa: E402
-from farm_warp.training.checkpoint import Start, checkpoint_config, load_checkpoint  # noqa: E402
+from farm_warp.policy.files import load_checkpoint  # noqa: E402
+from farm_warp.training.checkpoint import Start, checkpoint_config  # noqa: E402
 from farm_warp.training.config import set_num_envs, set_seed  # noqa: E402
 from farm_warp.training.monitor import summary_values  # noqa: E402
 from farm_warp.training.presets import PRESETS, make_config  # noqa: E402

@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import default_device, device_name, emit  # noqa: E402
 
 from farm_warp import train as train_cli  # noqa: E402
-from farm_warp.training.checkpoint import load_checkpoint  # noqa: E402
+from farm_warp.policy.files import load_checkpoint  # noqa: E402
 from farm_warp.utils.cli import Parser, fraction, positive_float  # noqa: E402
 
 

@@ -32,7 +32,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import default_device, device_name, emit, minibatch_flops, timed  # noqa: E402
 
 from farm_warp.motion.sources import load_motions  # noqa: E402
-from farm_warp.training.checkpoint import Start, load_checkpoint  # noqa: E402
+from farm_warp.policy.files import load_checkpoint  # noqa: E402
+from farm_warp.training.checkpoint import Start  # noqa: E402
 from farm_warp.training.presets import make_config  # noqa: E402
 from farm_warp.training.runner import Trainer  # noqa: E402
 from farm_warp.utils.cli import Parser, add_physics_flag  # noqa: E402

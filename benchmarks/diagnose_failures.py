@@ -41,7 +41,8 @@ from farm_warp.evaluation.rollout import (  # noqa: E402
 )
 from farm_warp.motion.selection import clip_names  # noqa: E402
 from farm_warp.motion.sources import load_motions  # noqa: E402
-from farm_warp.training.checkpoint import checkpoint_config, load_checkpoint, policy_from_checkpoint  # noqa: E402
+from farm_warp.policy.files import load_checkpoint, policy_from_checkpoint  # noqa: E402
+from farm_warp.training.checkpoint import checkpoint_config  # noqa: E402
 from farm_warp.training.monitor import summary_values  # noqa: E402
 from farm_warp.utils.cli import Parser, add_physics_flag, non_negative_int, positive_float, positive_int  # noqa: E402
 

@@ -26,7 +26,8 @@ from common import device_name, emit  # noqa: E402
 
 from farm_warp.evaluation.rollout import ClipEvaluator  # noqa: E402
 from farm_warp.motion.sources import load_motions  # noqa: E402
-from farm_warp.training.checkpoint import checkpoint_config, load_checkpoint, policy_from_checkpoint  # noqa: E402
+from farm_warp.policy.files import load_checkpoint, policy_from_checkpoint  # noqa: E402
+from farm_warp.training.checkpoint import checkpoint_config  # noqa: E402
 from farm_warp.utils.cli import Parser, positive_float  # noqa: E402
 
 ENGINES = ("mujoco_warp", "mujoco_c")

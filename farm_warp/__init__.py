@@ -2,12 +2,14 @@
 
 import os as _os
 import sys as _sys
+import types as _types
 
+_wp: _types.ModuleType | None
 try:
     import warp as _wp
 except ModuleNotFoundError:  # the configs, the policy and PPO run without it (benchmarks/bench_update.py)
     _wp = None
-else:
+if _wp is not None:
     # Nothing here differentiates through Warp (torch trains the policy): skipping adjoint
     # code generation makes the first compile of the MuJoCo Warp stack ~40% faster.
     _wp.config.enable_backward = False

@@ -183,7 +183,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = Parser(
         prog="python -m farm_warp.data", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    common = argparse.ArgumentParser(add_help=False)
+    common = Parser(add_help=False)  # a parent only (its flags); argparse's stubs want the subparsers' class
     common.add_argument("--quiet", action="store_true", help="no progress bars")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("import", parents=[common], help="motion files or folders -> one motion library file")

@@ -29,7 +29,7 @@ import sys
 from pathlib import Path
 
 from farm_warp.motion.clip import MotionFileError
-from farm_warp.training.checkpoint import CheckpointError
+from farm_warp.policy.files import CheckpointError
 from farm_warp.utils.cli import MOTION_SOURCES, Parser, add_physics_flag, positive_float, positive_int, refused_early
 
 
@@ -97,7 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _labels(paths: list[str]) -> list[str]:
-    labels = []
+    labels: list[str] = []
     for p in paths:
         path = Path(p)
         run_file = path.parent.name == "checkpoints" and (
@@ -135,7 +135,8 @@ def run(args) -> int:
     from farm_warp.evaluation.rollout import ClipEvaluator, ObservationMismatch
     from farm_warp.motion.selection import select_clips
     from farm_warp.motion.sources import load_motions
-    from farm_warp.training.checkpoint import check_pair, checkpoint_config, load_checkpoint, policy_from_checkpoint
+    from farm_warp.policy.files import check_pair, load_checkpoint, policy_from_checkpoint
+    from farm_warp.training.checkpoint import checkpoint_config
     from farm_warp.utils.io import write_text_atomic
     from farm_warp.utils.progress import announce_build
 
@@ -148,12 +149,13 @@ def run(args) -> int:
     specs = args.motions or ["embedded"]
     motions = load_motions(specs, device=device, progress=progress)  # datasets named as training names them
     motions, _ = select_clips(motions, args.clips, args.skip_clips)  # --split labels the clips, below
-    split_of = None
+    split_of: dict[str, str] | None = None
     if args.split:
         from farm_warp.motion.splits import read_split
 
         split = read_split(args.split)
-        split_of = {n: split.label(n) for n in motions.names if split.label(n)}
+        labelled = {n: split.label(n) for n in motions.names}
+        split_of = {n: s for n, s in labelled.items() if s}
         if not split_of:
             raise ValueError(f"--split {args.split}: none of its clips is among the motions evaluated")
     plot_clips = args.plot_clips

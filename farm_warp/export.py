@@ -21,7 +21,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from farm_warp.training.checkpoint import CheckpointError
+from farm_warp.policy.files import CheckpointError
 from farm_warp.utils.cli import Parser, refused_early
 
 
@@ -59,13 +59,8 @@ def main(argv: list[str] | None = None) -> int:
     if refused_early(checkpoints={"--checkpoint": args.checkpoint}):
         return 2
     from farm_warp import quiet_warp
-    from farm_warp.training.checkpoint import (
-        average_checkpoints,
-        checkpoint_config,
-        load_checkpoint,
-        policy_from_checkpoint,
-        save_weights,
-    )
+    from farm_warp.policy.files import average_checkpoints, load_checkpoint, policy_from_checkpoint, save_weights
+    from farm_warp.training.checkpoint import checkpoint_config
 
     quiet_warp()
     try:

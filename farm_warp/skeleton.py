@@ -231,3 +231,17 @@ def body_surface_points(body: str) -> tuple[np.ndarray, np.ndarray]:
         pts += [a, b]
         radii += [CAPSULE_RADIUS[body]] * 2
     return np.array(pts).reshape(-1, 3), np.array(radii)
+
+
+def zero_pose_lowest_point() -> float:
+    """Lowest z of the zero pose with the root at the origin (negative: soles below the pelvis).
+    Every rotation is the identity there, so each body sits at the sum of the offsets down its chain."""
+    pos = np.zeros((NUM_BODIES, 3))
+    for b in range(1, NUM_BODIES):  # parents come before their children
+        pos[b] = pos[PARENTS[b]] + OFFSET_ARRAY[b]
+    low = np.inf
+    for b, name in enumerate(BODY_NAMES):
+        points, radii = body_surface_points(name)
+        if len(points):
+            low = min(low, float((pos[b, 2] + points[:, 2] - radii).min()))
+    return low

@@ -32,7 +32,7 @@ from pathlib import Path
 
 from farm_warp.motion.clip import MotionFileError
 from farm_warp.policy.config import MoEVariant
-from farm_warp.training.checkpoint import CheckpointError
+from farm_warp.policy.files import CheckpointError
 from farm_warp.training.config import MINING_SPEED
 from farm_warp.training.presets import PRESETS
 from farm_warp.utils.cli import (
@@ -253,7 +253,7 @@ def run_mining(args, dist, device: str, out: Path, progress: bool) -> int:
     """--stage mine: the base plays every clip at --speed; the clips it fails are listed."""
     from farm_warp.motion.selection import select_clips
     from farm_warp.motion.sources import load_motions
-    from farm_warp.training.checkpoint import load_checkpoint
+    from farm_warp.policy.files import load_checkpoint
     from farm_warp.training.mining import mine
 
     if dist.enabled:
@@ -277,7 +277,8 @@ def run_config(args, device: str, out: Path):
     """The run's config, motion specs, start (checkpoint.Start or None) and directory: a run
     continued exactly (--resume), a new run from a policy (--init-from), FARM from its base
     (--base-checkpoint), or a new run in a preset; then the command line's settings."""
-    from farm_warp.training.checkpoint import Start, checkpoint_config, load_checkpoint
+    from farm_warp.policy.files import load_checkpoint
+    from farm_warp.training.checkpoint import Start, checkpoint_config
     from farm_warp.training.config import set_num_envs, set_seed
     from farm_warp.training.presets import make_config
     from farm_warp.utils.configs import apply_overrides
@@ -302,7 +303,7 @@ def run_config(args, device: str, out: Path):
         if resume is not None and args.out is None:
             out = Path(resume["path"]).parent.parent  # runs/x/checkpoints/latest.pt -> runs/x
         specs = args.motions or source.get("motion_specs") or None
-        start = Start.resume(resume) if resume is not None else Start.init_from(init)
+        start = Start.resume(resume) if resume is not None else Start.init_from(source)  # source is init
     else:
         base = base_cfg = start = None
         if args.stage == "farm":

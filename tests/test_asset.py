@@ -2,6 +2,7 @@
 
 import mujoco
 import numpy as np
+import pytest
 
 from farm_warp import skeleton as sk
 from farm_warp.articulation.humanoid import standing_height
@@ -24,6 +25,20 @@ def test_skeleton_orders_and_mapping_are_consistent():
         assert (p_ours == -1) == (p_smpl == -1)
         if p_ours >= 0:
             assert sk.BODY_NAMES[p_ours] == sk.SMPL_NAMES[p_smpl] and p_ours < ours
+
+
+def test_the_zero_pose_lowest_point_is_the_forward_kinematics_one():
+    """skeleton.py sums offsets (identity rotations); the torch FK and shapes must agree."""
+    import torch
+
+    from farm_warp.motion.fk import forward_kinematics, lowest_point
+
+    d = torch.float64
+    pos, quat = forward_kinematics(
+        torch.zeros(3, dtype=d), torch.tensor([0.0, 0, 0, 1], dtype=d), torch.zeros(69, dtype=d)
+    )
+    assert sk.zero_pose_lowest_point() == pytest.approx(float(lowest_point(pos, quat)), abs=1e-12)
+    assert -1.0 < sk.zero_pose_lowest_point() < -0.8  # the soles, about 0.9 m below the pelvis
 
 
 def test_mujoco_model_facts():

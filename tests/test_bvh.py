@@ -20,7 +20,7 @@ from farm_warp.motion.bvh import forward_kinematics, parse_bvh, read_bvh
 from farm_warp.motion.clip import MotionFileError
 from farm_warp.motion.clip_cache import entry_path
 from farm_warp.motion.fk import forward_kinematics as our_fk
-from farm_warp.motion.fk import local_rotations, lowest_point, zero_pose_lowest_point
+from farm_warp.motion.fk import local_rotations, lowest_point
 from farm_warp.motion.library import MotionLibrary
 
 BODY = {n: i for i, n in enumerate(sk.BODY_NAMES)}
@@ -194,7 +194,7 @@ def test_a_known_pose_comes_out_as_known(tmp_path):
     raised to the vertical, the root walking 0.6 m forward; the answer is our FK of the same."""
     t = 61
     x = np.linspace(0.0, 0.6, t)
-    height = -zero_pose_lowest_point()  # the T-pose's soles on the floor
+    height = -sk.zero_pose_lowest_point()  # the T-pose's soles on the floor
     frames = np.zeros((t, 6 + 3 * sk.NUM_JOINTS))
     frames[:, :3] = [_file_cm([xi, 0.2, height]) for xi in x]
 

@@ -52,7 +52,8 @@ def test_ranks_keep_identical_parameters_through_training(tmp_path, embedded_lib
     # the ranks simulated different episodes
     assert not torch.equal(torch.load(tmp_path / "obs0.pt"), torch.load(tmp_path / "obs1.pt"))
     # rank 0 alone wrote logs and a checkpoint holding both ranks' env states
-    from farm_warp.training.checkpoint import Start, load_checkpoint
+    from farm_warp.policy.files import load_checkpoint
+    from farm_warp.training.checkpoint import Start
 
     ckpt = load_checkpoint(tmp_path)
     assert ckpt["iteration"] == 3 and len(ckpt["ranks"]) == 2

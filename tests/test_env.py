@@ -9,6 +9,7 @@ import torch_reference as ref
 
 from farm_warp import skeleton as sk
 from farm_warp.env import EnvConfig, TerrainConfig, TrackingEnv
+from farm_warp.env.config import REWARD_TERMS, Term
 
 
 def _sim(env):
@@ -60,7 +61,10 @@ def test_observations_match_the_torch_reference(embedded_library, terrain, physi
 def test_reward_and_metrics_match_the_torch_reference(embedded_library, physics):
     cfg = EnvConfig(num_envs=5, seed=2, termination_distance=None)
     cfg.sim.physics = physics
+    cfg.reward.vel = Term(0.7, 2.0)  # off the defaults: the kernel's parameters come from the table
+    cfg.reward.rot.scale = 3.0
     env = TrackingEnv(cfg, embedded_library, "cpu")
+    assert len(REWARD_TERMS) == env.info["reward_terms"].shape[1]
     for s in range(8):
         env.step(_random_actions(5, 100 + s))
     reward, terminated, truncated, info = env.measure()
@@ -96,11 +100,11 @@ def test_the_reference_state_has_zero_error_and_maximal_reward(embedded_library)
     assert info["mpjpe_g"].max() < 1e-5 and info["mpjpe_l"].max() < 1e-5
     terms = info["reward_terms"]
     cfg = env.config.reward
-    torch.testing.assert_close(terms[:, 0], torch.full((4,), cfg.w_pos))
-    torch.testing.assert_close(terms[:, 1], torch.full((4,), cfg.w_rot))
-    torch.testing.assert_close(terms[:, 4], torch.full((4,), cfg.w_root_height))
+    for name in ("pos", "rot", "root_height"):
+        column = REWARD_TERMS.index(name)
+        torch.testing.assert_close(terms[:, column], torch.full((4,), cfg.shaped()[name].weight))
     # velocities come from finite differences of positions vs of joint angles: equal to O(dt^2)
-    assert reward.min() > cfg.w_pos + cfg.w_rot + cfg.w_vel + cfg.w_ang_vel + cfg.w_root_height - 0.005
+    assert reward.min() > sum(t.weight for t in cfg.shaped().values()) - 0.005
     assert not terminated.any() and not truncated.any()
     # The target offsets of a tracked state are the clip's own displacements to frames f + k, in
     # the heading frame of the root at f; the time feature is k dt (these clips are long enough).

@@ -8,14 +8,9 @@ import torch
 
 from farm_warp import export as export_cli
 from farm_warp.policy.actor_critic import ActorCritic
+from farm_warp.policy.files import CheckpointError, load_checkpoint, policy_from_checkpoint, save_weights
 from farm_warp.policy.onnx_export import export_onnx
-from farm_warp.training.checkpoint import (
-    CheckpointError,
-    Start,
-    load_checkpoint,
-    policy_from_checkpoint,
-    save_weights,
-)
+from farm_warp.training.checkpoint import Start
 from farm_warp.training.presets import PRESETS, make_config
 from farm_warp.training.runner import Trainer
 

@@ -2,27 +2,29 @@
 
 import csv
 import json
+from pathlib import Path
 
 import pytest
 import torch
 
 from farm_warp import evaluate as evaluate_cli
 from farm_warp import train as train_cli
+from farm_warp.env.config import RewardConfig, Term
 from farm_warp.policy.actor_critic import ActorCritic
-from farm_warp.training.checkpoint import (
+from farm_warp.policy.files import (
     CheckpointError,
-    Start,
     check_pair,
-    checkpoint_config,
     load_checkpoint,
     policy_from_checkpoint,
     save_weights,
     weights_fingerprint,
     weights_only,
 )
+from farm_warp.training.checkpoint import Start, checkpoint_config, upgrade_config
 from farm_warp.training.presets import make_config
 from farm_warp.training.runner import Trainer
 from farm_warp.training.weight_average import WeightAverage
+from farm_warp.utils.configs import apply_overrides
 
 
 def _tiny(stage="base", envs=4, horizon=8, **kw):
@@ -206,6 +208,22 @@ def test_checkpoints_are_safe_to_load_and_bad_ones_are_named(embedded_library, t
     torch.save({"weights": torch.zeros(3)}, tmp_path / "other.pt")
     with pytest.raises(CheckpointError, match="not a farm_warp checkpoint"):
         load_checkpoint(tmp_path / "other.pt")
+
+
+def test_configs_from_before_the_reward_table_load_with_the_same_reward():
+    """base_fast.pt was written with flat w_<term> / k_<term> keys; it reads as today's table."""
+    ckpt = load_checkpoint(Path(__file__).parents[1] / "checkpoints" / "base_fast.pt")
+    assert "w_pos" in ckpt["config"]["env"]["reward"]
+    reward = checkpoint_config(ckpt).env.reward
+    assert reward == RewardConfig()  # the defaults have not moved since
+    flat = {"w_pos": 0.7, "k_pos": 50.0, "power_coef": 2e-5}
+    assert upgrade_config({"env": {"reward": flat}})["env"]["reward"] == {
+        "pos": {"weight": 0.7, "scale": 50.0},
+        "power_coef": 2e-5,
+    }
+    cfg = checkpoint_config(ckpt)
+    apply_overrides(cfg, ["env.reward.vel.weight=0.25"])
+    assert cfg.env.reward.vel == Term(0.25, 0.5)
 
 
 def test_mine_then_farm_from_the_cli(embedded_library, tmp_path, capsys):

@@ -82,22 +82,16 @@ def reward(
 ):
     """Sim and reference (N, 24, ...) -> reward (N,), terms (N, 6), mpjpe_g, mpjpe_l, max error."""
     d = body_pos - ref_pos
-    e_pos = d.pow(2).sum(-1).mean(-1)
-    e_rot = rot.angle_between(body_quat, ref_quat).pow(2).mean(-1)
-    e_vel = (body_lin_vel - ref_lin_vel).pow(2).sum(-1).mean(-1)
-    e_ang = (body_ang_vel - ref_ang_vel).pow(2).sum(-1).mean(-1)
-    e_h = (body_pos[:, 0, 2] - ref_pos[:, 0, 2]).pow(2)
-    terms = torch.stack(
-        [
-            cfg.w_pos * torch.exp(-cfg.k_pos * e_pos),
-            cfg.w_rot * torch.exp(-cfg.k_rot * e_rot),
-            cfg.w_vel * torch.exp(-cfg.k_vel * e_vel),
-            cfg.w_ang_vel * torch.exp(-cfg.k_ang_vel * e_ang),
-            cfg.w_root_height * torch.exp(-cfg.k_root_height * e_h),
-            torch.where(episode_step > cfg.power_free_steps, -cfg.power_coef * power, torch.zeros_like(power)),
-        ],
-        dim=1,
-    )
+    errors = {  # the kernel's errors, by the reward table's names
+        "pos": d.pow(2).sum(-1).mean(-1),
+        "rot": rot.angle_between(body_quat, ref_quat).pow(2).mean(-1),
+        "vel": (body_lin_vel - ref_lin_vel).pow(2).sum(-1).mean(-1),
+        "ang_vel": (body_ang_vel - ref_ang_vel).pow(2).sum(-1).mean(-1),
+        "root_height": (body_pos[:, 0, 2] - ref_pos[:, 0, 2]).pow(2),
+    }
+    shaped = [t.weight * torch.exp(-t.scale * errors[name]) for name, t in cfg.shaped().items()]
+    power_term = torch.where(episode_step > cfg.power_free_steps, -cfg.power_coef * power, torch.zeros_like(power))
+    terms = torch.stack([*shaped, power_term], dim=1)
     dist = d.norm(dim=-1)
     local = (body_pos - body_pos[:, :1]) - (ref_pos - ref_pos[:, :1])
     return terms.sum(1), terms, dist.mean(-1), local.norm(dim=-1).mean(-1), dist.amax(-1)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import torch
@@ -24,6 +25,12 @@ from farm_warp.articulation.config import SimConfig, resolve_physics
 from farm_warp.assets import asset_dir
 from farm_warp.kernels import pd as pd_kernels
 from farm_warp.kernels import state as state_kernels
+
+if TYPE_CHECKING:  # imported where they are used: Newton and MuJoCo load only there
+    import newton
+    from newton.solvers import SolverMuJoCo
+
+    from farm_warp.articulation.mujoco_c import MuJoCoCStepper
 
 ASSET = asset_dir() / "smpl_humanoid.xml"
 COORDS_PER_WORLD = 7 + sk.NUM_DOFS  # free joint (px py pz qx qy qz qw) + hinges
@@ -96,9 +103,6 @@ class HumanoidWorlds:
         add_ground: Callable | None = None,
     ):
         """``add_ground(builder)`` adds the terrain; default: a flat ground plane at z = 0."""
-        import newton
-        from newton.solvers import SolverMuJoCo
-
         if not isinstance(num_worlds, (int, np.integer)) or isinstance(num_worlds, bool) or num_worlds < 1:
             raise ValueError(f"num_worlds must be an integer >= 1, got {num_worlds!r}")
         self.config = config = config or SimConfig()
@@ -107,67 +111,18 @@ class HumanoidWorlds:
         self.torch_device = torch_device(self.device)
         self.num_worlds = n = int(num_worlds)
 
-        humanoid = build_humanoid_builder(config)
-        scene = newton.ModelBuilder()
-        SolverMuJoCo.register_custom_attributes(scene)
-        scene.rigid_gap = config.contact_gap
-        scene.default_shape_cfg.mu = config.friction
-        if add_ground is None:
-            scene.add_ground_plane()
-        else:
-            add_ground(scene)
-        scene.replicate(humanoid, n)
-        self.model = model = scene.finalize(device=self.device)
-        if model.joint_coord_count != n * COORDS_PER_WORLD or model.body_count != n * sk.NUM_BODIES:
-            raise RuntimeError("unexpected Newton model layout: worlds are not contiguous")
-
+        self.model = model = build_model(config, n, self.device, add_ground)
         self.physics = resolve_physics(config.physics, self.device.is_cuda)
-        on_c = self.physics == "mujoco_c"
-        # On the C path Newton converts the model (template world) and steps nothing itself.
-        self.solver = SolverMuJoCo(
-            model,
-            use_mujoco_cpu=on_c,
-            separate_worlds=True if on_c else None,  # C: the template world alone
-            solver=config.solver,
-            integrator=config.integrator,
-            cone=config.cone,
-            iterations=config.iterations,
-            ls_iterations=config.ls_iterations,
-            impratio=config.impratio,
-            njmax=config.njmax,
-            nconmax=config.nconmax,
-        )
-        self.c_engine = None  # the MuJoCoCStepper on the C path
-        if on_c:
-            from farm_warp.articulation.mujoco_c import MuJoCoCStepper, default_threads
-
-            explicit = config.pd_mode == "explicit"
-            self.c_engine = MuJoCoCStepper(
-                self.solver.mj_model,
-                n,
-                config.physics_dt,
-                1 if explicit else config.substeps,  # explicit torques change every substep
-                explicit,
-                config.cpu_threads or default_threads(),
-            )
-        else:
-            # Hitting the iteration cap is routine with 10 iterations (mjlab's setting); capacity
-            # overflows (contacts, constraint rows) still print.
-            import mujoco_warp as mjw
-
-            opt = self.solver.mjw_model.opt
-            opt.warn_overflow = int(opt.warn_overflow) & ~int(
-                mjw.OverflowType.ITERATIONS | mjw.OverflowType.LS_ITERATIONS
-            )
+        self.solver, self.c_engine = build_solver(model, config, self.physics, n)
         self.state_0, self.state_1 = model.state(), model.state()
         self.control = model.control()
 
         # Per-DoF PD parameters (the asset's gains times gain_scale), shared by all worlds.
         dofs = sk.dof_arrays()
         dev = self.device
-        self.kp = wp.array((dofs["stiffness"] * config.gain_scale).astype(np.float32), device=dev)
-        self.kd = wp.array((dofs["damping"] * config.gain_scale).astype(np.float32), device=dev)
-        self.effort_limit = wp.array(dofs["effort_limit"].astype(np.float32), device=dev)
+        self.kp: wp.array = wp.array(dofs["stiffness"] * config.gain_scale, dtype=float, device=dev)
+        self.kd: wp.array = wp.array(dofs["damping"] * config.gain_scale, dtype=float, device=dev)
+        self.effort_limit: wp.array = wp.array(dofs["effort_limit"], dtype=float, device=dev)
         # Per world: the env may rewrite it every step (residual targets around the reference).
         self._action_offset = wp.full((n, sk.NUM_DOFS), config.action_offset, dtype=float, device=dev)
         self.action_scale = wp.full(sk.NUM_DOFS, config.action_scale, dtype=float, device=dev)
@@ -177,7 +132,7 @@ class HumanoidWorlds:
         self._torques = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
         self._power = wp.zeros(n, dtype=float, device=dev)
         self._body_lin_vel = wp.zeros(n * sk.NUM_BODIES, dtype=wp.vec3, device=dev)
-        self.root_com = wp.vec3(*model.body_com.numpy()[0].tolist())
+        self.root_com = wp.vec3(*present(model.body_com, "model.body_com").numpy()[0].tolist())
 
         # Staging buffers for resets (rows of the masked worlds are used).
         self._reset_mask = wp.zeros(n + 1, dtype=bool, device=dev)  # +1: Newton's global world slot
@@ -189,12 +144,9 @@ class HumanoidWorlds:
         self._reset_qd = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
 
         self._make_views()
-        s0 = self.state_0
         # What kernels outside this class read and write (the env's step): the same arrays after
         # every control step, since an even number of substeps swaps the state buffers back.
-        self.arrays = WorldArrays(
-            s0.joint_q, s0.joint_qd, s0.body_q, s0.body_qd, self._body_lin_vel, self._action_offset, self._power
-        )
+        self.arrays = WorldArrays(*state_arrays(self.state_0), self._body_lin_vel, self._action_offset, self._power)
         self._graph = capture_graph(self.simulate, dev) if config.use_graph and self.capturable else None
         self.stand_all()
 
@@ -215,10 +167,11 @@ class HumanoidWorlds:
     # ------------------------------------------------------------------ views
     def _make_views(self) -> None:
         n, nb = self.num_worlds, sk.NUM_BODIES
-        jq = wp.to_torch(self.state_0.joint_q).view(n, COORDS_PER_WORLD)
-        jqd = wp.to_torch(self.state_0.joint_qd).view(n, DOFS_PER_WORLD)
-        body_q = wp.to_torch(self.state_0.body_q).view(n, nb, 7)
-        body_qd = wp.to_torch(self.state_0.body_qd).view(n, nb, 6)
+        s0 = state_arrays(self.state_0)
+        jq = wp.to_torch(s0.joint_q).view(n, COORDS_PER_WORLD)
+        jqd = wp.to_torch(s0.joint_qd).view(n, DOFS_PER_WORLD)
+        body_q = wp.to_torch(s0.body_q).view(n, nb, 7)
+        body_qd = wp.to_torch(s0.body_qd).view(n, nb, 6)
         lin = wp.to_torch(self._body_lin_vel).view(n, nb, 3)
         self.root_pos = jq[:, 0:3]  # world frame, m
         self.root_quat = jq[:, 3:7]  # x, y, z, w
@@ -249,7 +202,7 @@ class HumanoidWorlds:
             device=dev,
         )
         if self.c_engine is not None:
-            self._simulate_c()
+            self._simulate_c(self.c_engine)
         else:
             for _ in range(cfg.substeps):
                 self._pd_torques(self.state_0)
@@ -281,19 +234,19 @@ class HumanoidWorlds:
             device=self.device,
         )
 
-    def _simulate_c(self) -> None:
+    def _simulate_c(self, c: MuJoCoCStepper) -> None:
         """The substeps on MuJoCo's C engine, in rollouts of ``steps`` substeps each (all of the
         control step with position actuators; one with explicit torques). The PD torques and power
         of the substeps inside a rollout come from the states it returns, as on MuJoCo Warp."""
-        c, com, s0, s1 = self.c_engine, self.root_com, self.state_0, self.state_1
+        com, s0, s1 = self.root_com, state_arrays(self.state_0), state_arrays(self.state_1)
         for _ in range(self.config.substeps // c.steps):
-            self._pd_torques(s0)
+            self._pd_torques(self.state_0)
             c.load(s0.joint_q, s0.joint_qd, com, COORDS_PER_WORLD, DOFS_PER_WORLD)
-            c.set_controls(self._targets, self.control.joint_f, DOFS_PER_WORLD)
+            c.set_controls(self._targets, present(self.control.joint_f, "control.joint_f"), DOFS_PER_WORLD)
             c.run()
             for step in range(c.steps - 1):
                 c.store(step, s1.joint_q, s1.joint_qd, com, COORDS_PER_WORLD, DOFS_PER_WORLD)
-                self._pd_torques(s1)
+                self._pd_torques(self.state_1)
             c.store(c.steps - 1, s0.joint_q, s0.joint_qd, com, COORDS_PER_WORLD, DOFS_PER_WORLD)
         self._forward_kinematics(None)  # MuJoCo's body poses stay in the rollout: Newton's FK
 
@@ -321,7 +274,7 @@ class HumanoidWorlds:
 
     def persistent_arrays(self) -> dict[str, wp.array]:
         """Everything the next step depends on: the state and the solver's warm start."""
-        s0 = self.state_0
+        s0 = state_arrays(self.state_0)
         arrays = {
             "joint_q": s0.joint_q,
             "joint_qd": s0.joint_qd,
@@ -433,7 +386,8 @@ class HumanoidWorlds:
         """Body poses and COM velocities of the (masked) worlds from joint_q / joint_qd."""
         import newton
 
-        newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0, mask=mask)
+        s0 = state_arrays(self.state_0)
+        newton.eval_fk(self.model, s0.joint_q, s0.joint_qd, self.state_0, mask=mask)
 
     def _ids(self, env_ids) -> torch.Tensor:
         t = torch.as_tensor(env_ids, device=self.torch_device)
@@ -461,6 +415,84 @@ class WorldArrays:
     power: wp.array  # (N,): mean over substeps of sum |tau * qd|
 
 
+def build_model(config: SimConfig, num_worlds: int, device: wp.Device, add_ground: Callable | None) -> newton.Model:
+    """Newton's model of ``num_worlds`` humanoids, one world each, over the ground ``add_ground``
+    adds (default: a flat plane at z = 0)."""
+    import newton
+    from newton.solvers import SolverMuJoCo
+
+    scene = newton.ModelBuilder()
+    SolverMuJoCo.register_custom_attributes(scene)
+    scene.rigid_gap = config.contact_gap
+    scene.default_shape_cfg.mu = config.friction
+    if add_ground is None:
+        scene.add_ground_plane()
+    else:
+        add_ground(scene)
+    scene.replicate(build_humanoid_builder(config), num_worlds)
+    model = scene.finalize(device=device)
+    if model.joint_coord_count != num_worlds * COORDS_PER_WORLD or model.body_count != num_worlds * sk.NUM_BODIES:
+        raise RuntimeError("unexpected Newton model layout: worlds are not contiguous")
+    return model
+
+
+def build_solver(
+    model: newton.Model, config: SimConfig, physics: str, num_worlds: int
+) -> tuple[SolverMuJoCo, MuJoCoCStepper | None]:
+    """Newton's MuJoCo solver, and on the C path the stepper that runs MuJoCo's C engine over
+    every world (Newton then only converts the model, from its template world)."""
+    from newton.solvers import SolverMuJoCo
+
+    on_c = physics == "mujoco_c"
+    solver = SolverMuJoCo(
+        model,
+        use_mujoco_cpu=on_c,
+        separate_worlds=True if on_c else None,  # C: the template world alone
+        solver=config.solver,
+        integrator=config.integrator,
+        cone=config.cone,
+        iterations=config.iterations,
+        ls_iterations=config.ls_iterations,
+        impratio=config.impratio,
+        njmax=config.njmax,
+        nconmax=config.nconmax,
+    )
+    if not on_c:
+        # Hitting the iteration cap is routine with 10 iterations (mjlab's setting); capacity
+        # overflows (contacts, constraint rows) still print.
+        import mujoco_warp as mjw
+
+        opt = solver.mjw_model.opt
+        opt.warn_overflow = int(opt.warn_overflow) & ~int(mjw.OverflowType.ITERATIONS | mjw.OverflowType.LS_ITERATIONS)
+        return solver, None
+    from farm_warp.articulation.mujoco_c import MuJoCoCStepper, default_threads
+
+    explicit = config.pd_mode == "explicit"
+    steps = 1 if explicit else config.substeps  # explicit torques change every substep
+    threads = config.cpu_threads or default_threads()
+    return solver, MuJoCoCStepper(solver.mj_model, num_worlds, config.physics_dt, steps, explicit, threads)
+
+
+class StateArrays(NamedTuple):
+    """A Newton State's arrays that an articulation always has (Newton types them optional)."""
+
+    joint_q: wp.array
+    joint_qd: wp.array
+    body_q: wp.array
+    body_qd: wp.array
+
+
+def state_arrays(state) -> StateArrays:
+    return StateArrays(*(present(getattr(state, k), f"state.{k}") for k in StateArrays._fields))
+
+
+def present(array: wp.array | None, what: str) -> wp.array:
+    """An array Newton types optional, which a model with an articulation always has."""
+    if array is None:
+        raise RuntimeError(f"Newton's {what} is missing: the model has no articulation")
+    return array
+
+
 def capture_graph(step: Callable[[], None], device: wp.Device):
     """``step``'s launches as a graph (CUDA, or Warp's CPU graph), after one warm-up call that
     compiles the kernels and lets the solver allocate outside the capture."""
@@ -480,6 +512,4 @@ def check_action_shape(actions, num_worlds: int) -> None:
 
 def standing_height(clearance: float = 0.005) -> float:
     """Root height that puts the soles ``clearance`` above z = 0 in the zero pose."""
-    from farm_warp.motion.fk import zero_pose_lowest_point
-
-    return clearance - zero_pose_lowest_point()
+    return clearance - sk.zero_pose_lowest_point()

@@ -49,7 +49,7 @@ class MuJoCoCStepper:
             raise RuntimeError("every MuJoCo actuator must drive one joint with gear 1 (position PD)")
         # Each actuator's hinge: its joint's first coordinate, after the free joint's seven.
         hinge = m.jnt_qposadr[m.actuator_trnid[:, 0]] - 7 if m.nu else np.zeros(0, np.int64)
-        self.actuator_hinge = wp.array(hinge.astype(np.int32), dtype=wp.int32, device="cpu")
+        self.actuator_hinge: wp.array = wp.array(hinge.astype(np.int32), dtype=wp.int32, device="cpu")
         self.control_spec = mujoco.mjtState.mjSTATE_CTRL.value
         if explicit:
             self.control_spec |= mujoco.mjtState.mjSTATE_QFRC_APPLIED.value

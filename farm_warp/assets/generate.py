@@ -17,7 +17,6 @@ import numpy as np
 
 from farm_warp import skeleton as sk
 from farm_warp.assets import checkout_asset_dir
-from farm_warp.utils.cli import Parser
 
 ASSET_PATH = checkout_asset_dir() / "smpl_humanoid.xml"
 
@@ -106,7 +105,10 @@ def generate() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    # Plain argparse, not utils.cli: articulation/ reads the assets, which import nothing above it.
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter, allow_abbrev=False
+    )
     parser.add_argument("--check", action="store_true", help="only compare the committed file with the generator")
     parser.add_argument(
         "--out",

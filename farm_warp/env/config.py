@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Literal
 
 from farm_warp.articulation.config import SimConfig
@@ -12,9 +12,12 @@ from farm_warp.kernels.layout import SELF_DIM, TARGET_DIM
 FARM_SPEEDS = (1.0, 1.5)
 
 
+TerrainKind = Literal["flat", "rough"]
+
+
 @dataclass
 class TerrainConfig:
-    kind: Literal["flat", "rough"] = "flat"
+    kind: TerrainKind = "flat"
     size: float = 20.0  # m, side of the square height field (rough)
     resolution: float = 0.1  # m between height samples
     bump_height: float = 0.04  # m, amplitude of the smooth random bumps
@@ -37,21 +40,38 @@ class TerrainConfig:
 
 
 @dataclass
-class RewardConfig:
-    """r = sum_i w_i exp(-k_i e_i) - power_coef * sum |tau qd| (see farm_warp/kernels/rewards.py)."""
+class Term:
+    """One shaped reward term: ``weight * exp(-scale * error)``."""
 
-    w_pos: float = 0.5
-    k_pos: float = 100.0
-    w_rot: float = 0.3
-    k_rot: float = 10.0
-    w_vel: float = 0.1
-    k_vel: float = 0.5
-    w_ang_vel: float = 0.1
-    k_ang_vel: float = 0.1
-    w_root_height: float = 0.2
-    k_root_height: float = 100.0
+    weight: float
+    scale: float
+
+
+def _term(weight: float, scale: float):
+    return field(default_factory=lambda: Term(weight, scale))
+
+
+@dataclass
+class RewardConfig:
+    """The reward's table: r = sum over the shaped terms of weight exp(-scale e) - power_coef *
+    sum |tau qd|. Each e is a mean over the bodies of a squared error, measured by
+    kernels/rewards.py in this table's order; the logged names (``REWARD_TERMS``) follow it."""
+
+    pos: Term = _term(0.5, 100.0)  # body positions, m^2
+    rot: Term = _term(0.3, 10.0)  # body rotation angles, rad^2
+    vel: Term = _term(0.1, 0.5)  # body linear velocities, (m/s)^2
+    ang_vel: Term = _term(0.1, 0.1)  # body angular velocities, (rad/s)^2
+    root_height: Term = _term(0.2, 100.0)  # the root's height, m^2
     power_coef: float = 1e-5
     power_free_steps: int = 5  # no power penalty in the first steps after a reset
+
+    def shaped(self) -> dict[str, Term]:
+        """The shaped terms by name, in the table's order."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if isinstance(getattr(self, f.name), Term)}
+
+
+# The reward's terms as logged (reward/<term>) and in info["reward_terms"]: the shaped ones, then power.
+REWARD_TERMS = (*RewardConfig().shaped(), "power")
 
 
 @dataclass

@@ -37,7 +37,7 @@ class StartBins:
         offset = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
         self.num_bins = int(offset[-1])
         self.num_clips = len(durations)
-        self.offset = wp.array(offset, dtype=wp.int32, device=device)
+        self.offset: wp.array = wp.array(offset, dtype=wp.int32, device=device)
         self.cdf = wp.zeros(self.num_bins, dtype=float, device=device)
         # Moving averages of each bin's entries and failures per rollout: their ratio is the bin's
         # failure rate, also where an episode enters in one rollout and fails in the next.

@@ -52,7 +52,7 @@ class Terrain:
             self.half = 0.0
         n = self.heights.shape[0]
         self.grid = HeightGrid()
-        self.grid.heights = wp.array(self.heights, dtype=float, device=device)
+        self.grid.heights = wp.array2d(self.heights, dtype=float, device=device)  # the struct's type; makes a wp.array
         self.grid.x0 = -self.half
         self.grid.y0 = -self.half
         self.grid.spacing = (2 * self.half / (n - 1)) if n > 1 else 1.0

@@ -70,7 +70,7 @@ class TrackingEnv:
         self._origin = wp.zeros(n, dtype=wp.vec3, device=dev)
         self._counter = wp.zeros(1, dtype=wp.int32, device=dev)
         self._cumulative = wp.zeros(lib.num_clips, dtype=float, device=dev)
-        self._duration = wp.array(lib.durations, dtype=float, device=dev)
+        self._duration: wp.array = wp.array(lib.durations, dtype=float, device=dev)
         self.start_bins = None
         if cfg.start_bins.enabled:
             self.start_bins = StartBins(cfg.start_bins, lib.durations, cfg.start_margin, n, dev)
@@ -118,7 +118,7 @@ class TrackingEnv:
             "mpjpe_l": t(self._mpjpe_l),  # m, the same relative to the roots
             "max_body_error": t(self._max_err),  # m, what termination tests
             "ref_body_speed": t(self._ref_body_speed),  # m/s, the reference's mean body speed now (router labels)
-            "reward_terms": t(self._terms),  # (N, 6): pos, rot, vel, ang_vel, root_height, power
+            "reward_terms": t(self._terms),  # (N, 6): the columns of config.REWARD_TERMS
             "episode_length": t(self._episode_length),  # steps of the episode that just ended (where done)
             "clip": t(self._clip),  # after the step (and any reset)
             "time": t(self._time),
@@ -479,9 +479,13 @@ class TrackingEnv:
     def _make_reward_params(self) -> reward_kernels.RewardParams:
         r, cfg = self.config.reward, self.config
         p = reward_kernels.RewardParams()
-        p.w_pos, p.k_pos, p.w_rot, p.k_rot = r.w_pos, r.k_pos, r.w_rot, r.k_rot
-        p.w_vel, p.k_vel, p.w_ang, p.k_ang = r.w_vel, r.k_vel, r.w_ang_vel, r.k_ang_vel
-        p.w_height, p.k_height = r.w_root_height, r.k_root_height
+        shaped = r.shaped().values()
+        if len(shaped) != reward_kernels.NUM_SHAPED:  # a term added to the table but not to the kernel
+            raise ValueError(
+                f"RewardConfig has {len(shaped)} shaped terms; kernels/rewards.py measures {reward_kernels.NUM_SHAPED}"
+            )
+        p.weight = reward_kernels.shaped_vec(*[t.weight for t in shaped])
+        p.scale = reward_kernels.shaped_vec(*[t.scale for t in shaped])
         p.power_coef, p.power_free_steps = r.power_coef, r.power_free_steps
         p.termination_distance = cfg.termination_distance or 0.0
         p.grace_steps, p.max_episode_steps, p.auto_reset = cfg.grace_steps, cfg.max_episode_steps, int(cfg.auto_reset)

@@ -99,9 +99,9 @@ def mpjpe_timeline(result: ClipResult, path: Path, speed: float) -> Path:
     experts were active (a base policy has none, so it gets no band)."""
     plt = _pyplot()
     err = 1000 * np.asarray(result.trace["mpjpe_g"])
-    moe = result.expert_share is not None
+    share = result.expert_share  # None for a base policy
     t = np.arange(1, len(err) + 1) / 30.0
-    if moe:
+    if share is not None:
         fig, (ax, band) = plt.subplots(2, 1, figsize=(7, 3.6), sharex=True, gridspec_kw={"height_ratios": [5, 1]})
     else:
         fig, ax = plt.subplots(figsize=(7, 3.0))
@@ -111,11 +111,11 @@ def mpjpe_timeline(result: ClipResult, path: Path, speed: float) -> Path:
     ax.set_title(f"{result.name} at {speed:g}x ({'success' if result.success else 'failed'})")
     ax.legend(loc="upper left", fontsize=8)
     ax.grid(alpha=0.3)
-    if moe:
+    if share is not None:
         from matplotlib.colors import ListedColormap
 
         experts = np.asarray(result.trace["experts"])
-        levels = len(result.expert_share)
+        levels = len(share)
         band.imshow(
             experts[None],
             aspect="auto",

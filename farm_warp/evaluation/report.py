@@ -30,7 +30,7 @@ def _mean(values: list[float]) -> float:
 
 def summarize_group(results: list[ClipResult]) -> dict:
     ok = [r for r in results if r.success]
-    out = {
+    out: dict[str, float | list[float]] = {
         "clips": len(results),
         "success_rate": 100.0 * len(ok) / max(len(results), 1),
         "failures": len(results) - len(ok),
@@ -44,8 +44,8 @@ def summarize_group(results: list[ClipResult]) -> dict:
     if shares:
         frames = np.array([f for _, f in shares], dtype=float)
         matrix = np.array([s for s, _ in shares])
-        out["expert_share"] = (matrix * frames[:, None]).sum(0) / max(frames.sum(), 1.0)
-        out["expert_share"] = [float(x) for x in out["expert_share"]]
+        share = (matrix * frames[:, None]).sum(0) / max(frames.sum(), 1.0)
+        out["expert_share"] = [float(x) for x in share]
     return out
 
 

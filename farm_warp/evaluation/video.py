@@ -106,10 +106,11 @@ def render(
         for line, (p, c) in zip(ghost, BONES, strict=True):
             line.set_data_3d(ref[t, [p, c], 0], ref[t, [p, c], 1], ref[t, [p, c], 2])
         colour = EXPERT_COLOURS[min(int(experts[t]), len(EXPERT_COLOURS) - 1)] if experts is not None else None
-        for line, (p, c) in zip(body, BONES if sim is not None else [], strict=True):
-            line.set_data_3d(sim[t, [p, c], 0], sim[t, [p, c], 1], sim[t, [p, c], 2])
-            if colour is not None:
-                line.set_color(colour)
+        if sim is not None:
+            for line, (p, c) in zip(body, BONES, strict=True):
+                line.set_data_3d(sim[t, [p, c], 0], sim[t, [p, c], 1], sim[t, [p, c], 2])
+                if colour is not None:
+                    line.set_color(colour)
         fill.set_width(t / max(total - 1, 1))
         parts = [f"t = {t / FPS:.2f} / {duration:.2f} s of playback ({speed:g}x)"]
         if experts is not None:
@@ -120,13 +121,14 @@ def render(
         return [*ghost, *body, ground, fill, label]
 
     frames = list(range(0, total, stride))
-    fps = FPS / stride
+    fps = FPS / stride  # 7.5 for stride 4: matplotlib's stubs say int, its writers take any number
+    writer: animation.AbstractMovieWriter
     if path.suffix == ".mp4":
         if not animation.FFMpegWriter.isAvailable():
             raise ValueError(f"{path}: writing .mp4 needs ffmpeg on the PATH; write a .gif instead")
-        writer = animation.FFMpegWriter(fps=fps)
+        writer = animation.FFMpegWriter(fps=fps)  # type: ignore[arg-type]  # float fps (see above)
     else:
-        writer = animation.PillowWriter(fps=fps)
+        writer = animation.PillowWriter(fps=fps)  # type: ignore[arg-type]  # float fps (see above)
     anim = animation.FuncAnimation(fig, draw, frames=frames, blit=False)
     with atomic_path(path, suffix=path.suffix) as tmp:
         anim.save(str(tmp), writer=writer)

@@ -1,12 +1,10 @@
 """Tracking reward, terminations, truncations and per-step metrics.
 
-r = w_pos exp(-k_pos e_pos) + w_rot exp(-k_rot e_rot) + w_vel exp(-k_vel e_vel)
-  + w_ang exp(-k_ang e_ang) + w_height exp(-k_height e_height) - c_power * sum |tau qd|
-
-Each e is a mean over the 24 bodies of a squared error (position m^2, rotation angle
-rad^2, velocities (m/s)^2 and (rad/s)^2); e_height is the squared root-height error. The
-power term is zero for the first steps after a reset, while PD settles onto the
-reference.
+r = sum_t weight_t exp(-scale_t e_t) - power_coef * sum |tau qd|, over the shaped terms of
+env/config.py's RewardConfig, whose order the errors e_t follow: body positions, rotation
+angles, linear and angular velocities (each a mean over the 24 bodies of a squared error),
+then the squared root-height error. The power term is zero for the first steps after a
+reset, while PD settles onto the reference.
 """
 
 from __future__ import annotations
@@ -16,24 +14,15 @@ import warp as wp
 from farm_warp.kernels.math import quat_angle
 from farm_warp.skeleton import NUM_BODIES
 
-# The reward's terms, in the order the kernel writes them (the power term is the negative one);
-# the logged names (reward/<term>) and info["reward_terms"] columns follow this tuple.
-TERMS = ("pos", "rot", "vel", "ang_vel", "root_height", "power")
-NUM_TERMS = len(TERMS)
+NUM_SHAPED = 5  # the errors the kernel measures; terms[:, NUM_SHAPED] is the power term
+NUM_TERMS = NUM_SHAPED + 1
+shaped_vec = wp.types.vector(length=NUM_SHAPED, dtype=float)
 
 
 @wp.struct
 class RewardParams:
-    w_pos: float
-    k_pos: float
-    w_rot: float
-    k_rot: float
-    w_vel: float
-    k_vel: float
-    w_ang: float
-    k_ang: float
-    w_height: float
-    k_height: float
+    weight: shaped_vec
+    scale: shaped_vec
     power_coef: float
     power_free_steps: int
     termination_distance: float  # <= 0 disables termination
@@ -100,21 +89,17 @@ def tracking_reward(
     e_ang = e_ang / n
     dh = root_p[2] - ref_root[2]
     step = episode_step[i]
-    r_pos = params.w_pos * wp.exp(-params.k_pos * e_pos)
-    r_rot = params.w_rot * wp.exp(-params.k_rot * e_rot)
-    r_vel = params.w_vel * wp.exp(-params.k_vel * e_vel)
-    r_ang = params.w_ang * wp.exp(-params.k_ang * e_ang)
-    r_h = params.w_height * wp.exp(-params.k_height * dh * dh)
+    errors = shaped_vec(e_pos, e_rot, e_vel, e_ang, dh * dh)
+    total = float(0.0)
+    for t in range(NUM_SHAPED):
+        r_t = params.weight[t] * wp.exp(-params.scale[t] * errors[t])
+        terms[i, t] = r_t
+        total += r_t
     r_power = float(0.0)
     if step > params.power_free_steps:
         r_power = -params.power_coef * power[i]
-    reward[i] = r_pos + r_rot + r_vel + r_ang + r_h + r_power
-    terms[i, 0] = r_pos
-    terms[i, 1] = r_rot
-    terms[i, 2] = r_vel
-    terms[i, 3] = r_ang
-    terms[i, 4] = r_h
-    terms[i, 5] = r_power
+    terms[i, NUM_SHAPED] = r_power
+    reward[i] = total + r_power
     mpjpe_g[i] = g / n
     mpjpe_l[i] = l / n
     max_body_error[i] = worst

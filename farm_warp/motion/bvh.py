@@ -150,7 +150,8 @@ def _parse_hierarchy(lines: list[str], begin: int, end: int, path) -> list[dict]
         elif word == "End":
             if not rest or rest[0] != "Site":
                 raise fail("'End' must be followed by 'Site'", line)
-            if not stack or stack[-1] is None:
+            owner = stack[-1] if stack else None
+            if owner is None:
                 raise fail("End Site outside a joint", line)
             i += 2
             if i >= len(tokens) or tokens[i][0] != "{":
@@ -159,7 +160,7 @@ def _parse_hierarchy(lines: list[str], begin: int, end: int, path) -> list[dict]
             i += 1
             if i >= len(tokens) or tokens[i][0] != "OFFSET":
                 raise fail("End Site without an OFFSET", line)
-            joints[stack[-2]]["end_site"] = numbers(3, "End Site OFFSET", tokens[i][1])
+            joints[owner]["end_site"] = numbers(3, "End Site OFFSET", tokens[i][1])
             i += 1
         elif word == "OFFSET":
             if not stack or stack[-1] is None:

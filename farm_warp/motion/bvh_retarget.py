@@ -401,9 +401,9 @@ def rest_corrections(smap: SkeletonMap, src: SourceMotion, contacts: np.ndarray)
         for body, angles in smap.rest.items():
             c[BODY[body]] = rot.from_euler_xyz(torch.tensor(np.radians(angles), dtype=torch.float64)).numpy()
         return c, "map"
-    c = rest_from_zero_pose(src)
-    if c is not None:
-        return c, "zero pose"
+    zero = rest_from_zero_pose(src)
+    if zero is not None:
+        return zero, "zero pose"
     return calibrate_rest([(src, contacts)]), "calibrated on the clip"
 
 
@@ -533,10 +533,10 @@ def _retarget(motion: BvhMotion, name: str | None, fit: FitWeights, rigs: tuple[
     scale = leg_length_ours() / leg_length(src)
     if not np.isfinite(scale) or scale <= 0:
         raise MotionFileError(motion.path, "degenerate legs: the thigh or shin has zero length")
-    pos = src.pos * scale
-    contacts = source_contacts(pos)
-    upper = upper_body_scales(pos)
-    pos = torch.as_tensor(scale_upper_body(pos, upper))
+    scaled = src.pos * scale
+    contacts = source_contacts(scaled)
+    upper = upper_body_scales(scaled)
+    pos = torch.as_tensor(scale_upper_body(scaled, upper))
     c, rest_how = rest_corrections(smap, src, contacts)
     q_world = analytic_pose(src, c, pos)
     joint_q = torch.as_tensor(hinges_from_world(q_world))

@@ -202,6 +202,8 @@ def detect_rig(motion: BvhMotion, rigs: tuple[SkeletonMap, ...] = RIGS) -> tuple
             return smap, found
         if best is None or len(missing) < len(best[1]):
             best = (smap.rig, missing)
+    if best is None:
+        raise ValueError("detect_rig needs at least one SkeletonMap")
     raise MotionFileError(
         motion.path,
         f"unknown rig: no skeleton map matches its {len(names)} joints ({', '.join(names)}); the closest, "

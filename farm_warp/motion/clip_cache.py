@@ -29,6 +29,8 @@ def code_fingerprint(modules: list[ModuleType], extra: bytes = b"") -> str:
     """Hash of the modules' source files (and ``extra``): any code change gives a new key."""
     h = hashlib.sha256(FORMAT.encode())
     for module in modules:
+        if module.__file__ is None:
+            raise ValueError(f"{module.__name__}: no source file to fingerprint")
         h.update(Path(module.__file__).read_bytes())
     h.update(extra)
     return h.hexdigest()[:16]

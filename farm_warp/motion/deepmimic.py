@@ -98,24 +98,38 @@ class SourceSkeleton:
     foot_box: tuple[np.ndarray, np.ndarray]  # centre and half extents in the ankle frame
 
 
+def _attribute(path: Path, element: ET.Element, child: str, key: str) -> str:
+    """``key`` of ``element``'s ``child``; MotionFileError where either is missing."""
+    found = element.find(child)
+    value = found.get(key) if found is not None else None
+    if value is None:
+        raise MotionFileError(path, f"<{element.tag}> has no {child} with a {key!r}")
+    return value
+
+
 def parse_urdf(path: Path = DATA_DIR / "humanoid.urdf") -> SourceSkeleton:
     try:
         # pybullet's copy ends in a NUL byte, which XML parsers reject.
         root = ET.fromstring(Path(path).read_bytes().rstrip(b"\0"))
     except (OSError, ET.ParseError) as e:
         raise MotionFileError(path, f"cannot parse the URDF ({e})") from None
-    offsets = {}
+    offsets: dict[str, np.ndarray] = {}
     for joint in root.iter("joint"):
+        name = joint.get("name")
+        if name is None:  # never looked up: only named joints are
+            continue
         origin = joint.find("origin")
         xyz = np.array([float(v) for v in origin.get("xyz", "0 0 0").split()]) if origin is not None else np.zeros(3)
-        offsets[joint.get("name")] = xyz * URDF_SCALE
+        offsets[name] = xyz * URDF_SCALE
     offsets["head"] = np.array(HEAD_OFFSET) * URDF_SCALE
     foot = None
     for link in root.iter("link"):
         if link.get("name") == "right_ankle":
             col = link.find("collision")
-            centre = np.array([float(v) for v in col.find("origin").get("xyz").split()]) * URDF_SCALE
-            size = np.array([float(v) for v in col.find("geometry/box").get("size").split()]) * URDF_SCALE
+            if col is None:
+                raise MotionFileError(path, "the right_ankle link has no <collision>")
+            centre = np.array([float(v) for v in _attribute(path, col, "origin", "xyz").split()]) * URDF_SCALE
+            size = np.array([float(v) for v in _attribute(path, col, "geometry/box", "size").split()]) * URDF_SCALE
             foot = (centre, size / 2)
     missing = [j for j in (*SOURCE_JOINTS, "right_wrist", "left_wrist") if j not in offsets]
     if missing or foot is None:

@@ -60,15 +60,4 @@ def lowest_point(body_pos: torch.Tensor, body_quat: torch.Tensor, bodies: list[i
     return (world[..., 2] - rad).amin(dim=-1)
 
 
-def zero_pose_lowest_point() -> float:
-    """Lowest z of the zero pose with the root at the origin (negative: soles below the pelvis)."""
-    dtype = torch.float64
-    pos, quat = forward_kinematics(
-        torch.zeros(3, dtype=dtype),
-        torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=dtype),
-        torch.zeros(sk.NUM_DOFS, dtype=dtype),
-    )
-    return float(lowest_point(pos, quat))
-
-
 FOOT_BODIES = [sk.BODY_NAMES.index(n) for n in ("L_Ankle", "L_Toe", "R_Ankle", "R_Toe")]

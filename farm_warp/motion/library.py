@@ -66,7 +66,7 @@ class MotionLibrary:
         self._np = {k: np.ascontiguousarray(frames[k], dtype=np.float32) for k in FRAME_ARRAYS}
         dev = wp.get_device(device)
         vec = {3: wp.vec3, 4: wp.quat}
-        self.wp = {}
+        self.wp: dict[str, wp.array] = {}
         for name, shape in FRAME_ARRAYS.items():
             a = self._np[name]
             if len(shape) == 2:  # per body: (frames, bodies) of vec3 / quat
@@ -182,7 +182,8 @@ class MotionLibrary:
             }
         write = np.savez_compressed if compact else np.savez
         with atomic_path(path, suffix=".npz") as tmp:
-            write(tmp, meta=np.array(json.dumps(meta)), **arrays)
+            # Float arrays only, as load wants; naming allow_pickle keeps mypy from matching **arrays to it.
+            write(tmp, meta=np.array(json.dumps(meta)), allow_pickle=False, **arrays)
         return path
 
     @classmethod

@@ -143,13 +143,13 @@ class _Frames:
         """[(r (T, k), J (T, k, 75) or None)] with the weights folded in."""
         tg, w = self.targets, self.w
         out = []
-        axes = hinge_axes(self.body_quat, self.joint_q) if with_jacobian else None
+        axes = hinge_axes(self.body_quat, self.joint_q) if with_jacobian else None  # None: no Jacobians
         pb = torch.nonzero(tg.pos_weight > 0).flatten()
         if len(pb):
             sw = tg.pos_weight[pb].sqrt()[None, :, None]
             r = (sw * (self.body_pos[:, pb] - tg.pos[:, pb])).flatten(1)
             jac = None
-            if with_jacobian:
+            if axes is not None:
                 jac = (
                     sw[..., None] * point_jacobian(self.body_pos[:, pb], pb, self.root, self.body_pos, axes)
                 ).flatten(1, 2)
@@ -158,7 +158,7 @@ class _Frames:
         if len(ob):
             sw = tg.quat_weight[ob].sqrt()[None, :, None]
             err = rot.to_axis_angle(rot.multiply(self.body_quat[:, ob], rot.conjugate(tg.quat[:, ob])))
-            jac = (sw[..., None] * orientation_jacobian(ob, axes)).flatten(1, 2) if with_jacobian else None
+            jac = (sw[..., None] * orientation_jacobian(ob, axes)).flatten(1, 2) if axes is not None else None
             out.append(((sw * err).flatten(1), jac))
         for side, surface in enumerate([*FEET_SURFACE, *GROUP_SURFACES]):
             low, point, body = self._lowest(surface)
@@ -166,7 +166,7 @@ class _Frames:
             below = (low < 0).to(low.dtype)
             r = torch.stack([np.sqrt(w.ground) * stand * (low - w.clearance), np.sqrt(w.penetration) * below * low], 1)
             jac = None
-            if with_jacobian:
+            if axes is not None:
                 jz = point_jacobian(point[:, None], body[:, None], self.root, self.body_pos, axes)[:, 0, 2]  # (T, 75)
                 jac = torch.stack(
                     [np.sqrt(w.ground) * stand[:, None] * jz, np.sqrt(w.penetration) * below[:, None] * jz], 1

@@ -15,6 +15,7 @@ import math
 import random
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TypeGuard
 
 from farm_warp.utils.io import write_text_atomic
 
@@ -52,6 +53,10 @@ class Split:
         self._train_set, self._validation_set = set(self.train), set(self.validation)
 
 
+def _is_names(value: object) -> TypeGuard[list[str]]:
+    return isinstance(value, list) and all(isinstance(n, str) for n in value)
+
+
 def read_split(path: str | Path) -> Split:
     path = Path(path)
     try:
@@ -62,13 +67,13 @@ def read_split(path: str | Path) -> Split:
         raise ValueError(f"{path}: not a JSON split file ({e})") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise ValueError(f"{path}: not a split file (expected format {FORMAT!r})")
-    lists = [data.get(k) for k in ("train", "validation")]
-    if not all(isinstance(v, list) and all(isinstance(n, str) for n in v) for v in lists):
+    train, validation = data.get("train"), data.get("validation")
+    if not (_is_names(train) and _is_names(validation)):
         raise ValueError(f"{path}: 'train' and 'validation' must be lists of clip names")
     families = data.get("families") or {}
     if not isinstance(families, dict):
         raise ValueError(f"{path}: 'families' must map clip names to family names")
-    return Split(lists[0], lists[1], {str(k): str(v) for k, v in families.items()}, str(path))
+    return Split(train, validation, {str(k): str(v) for k, v in families.items()}, str(path))
 
 
 def make_split(

@@ -8,7 +8,7 @@ import torch
 from torch import nn
 
 from farm_warp.policy.config import PolicyConfig
-from farm_warp.policy.layers import RunningNorm, mlp
+from farm_warp.policy.layers import Normalizers, RunningNorm, mlp
 from farm_warp.policy.moe import ResidualMoETracker, check_keys, load_strict
 from farm_warp.policy.tracker import FCTracker
 
@@ -18,13 +18,16 @@ OBS_KEYS = ("self", "targets", "terrain")
 class ActorCritic(nn.Module):
     """``obs_shapes``: {"self": (358,), "targets": (K, 433), "terrain": (P*P,)}."""
 
+    actor: FCTracker | ResidualMoETracker
+    log_std: torch.Tensor
+
     def __init__(self, cfg: PolicyConfig, obs_shapes: dict[str, tuple[int, ...]], action_dim: int, moe: bool = False):
         super().__init__()
         cfg.validate()
         self.cfg = cfg
         self.obs_shapes = {k: tuple(obs_shapes[k]) for k in OBS_KEYS}
         k, target_dim = self.obs_shapes["targets"]
-        self.obs_norm = nn.ModuleDict(
+        self.obs_norm = Normalizers(
             {
                 "self": RunningNorm(self.obs_shapes["self"]),
                 "targets": RunningNorm((target_dim,)),  # one set of statistics shared by the K frames
@@ -79,7 +82,7 @@ class ActorCritic(nn.Module):
     def freeze_base(self) -> None:
         """FARM fine-tuning: the base's input MLPs and transformer stay fixed; its output MLP,
         the experts and the router learn. The observation statistics stay the base's."""
-        if not self.is_moe:
+        if not isinstance(self.actor, ResidualMoETracker):
             raise ValueError("freeze_base applies to a MoE policy")
         base = self.actor.base
         for module in (base.tokenizer, base.transformer):
@@ -90,7 +93,7 @@ class ActorCritic(nn.Module):
         """Load a base (non-MoE) policy's weights strictly: every key must match, or the error
         names the missing, unexpected and mis-shaped ones. A MoE policy takes them as its
         ``actor.base`` and copies the base transformer into its experts."""
-        if not self.is_moe:
+        if not isinstance(self.actor, ResidualMoETracker):
             load_strict(self, state, "the base checkpoint")
             return
         mapped = {("actor.base." + k[len("actor.") :] if k.startswith("actor.") else k): v for k, v in state.items()}

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import cast
+
 import torch
 from torch import nn
 
@@ -22,6 +24,10 @@ class RunningNorm(nn.Module):
 
     ``update`` is called on rollout data while the statistics are being learned; the
     buffers live in the state dict, so a checkpoint carries them."""
+
+    mean: torch.Tensor
+    var: torch.Tensor
+    count: torch.Tensor
 
     def __init__(self, shape: tuple[int, ...], clip: float = 5.0, eps: float = 1e-5):
         super().__init__()
@@ -56,3 +62,10 @@ class RunningNorm(nn.Module):
 
     def denormalize(self, x: torch.Tensor) -> torch.Tensor:
         return x * torch.sqrt(self.var + self.eps) + self.mean
+
+
+class Normalizers(nn.ModuleDict):
+    """Running normalisers by observation key: a ModuleDict that says what it holds."""
+
+    def __getitem__(self, key: str) -> RunningNorm:
+        return cast(RunningNorm, super().__getitem__(key))

@@ -12,6 +12,7 @@ tertiles (see :func:`speed_labels`).
 from __future__ import annotations
 
 import copy
+from typing import cast
 
 import torch
 from torch import nn
@@ -95,7 +96,7 @@ class ResidualMoETracker(nn.Module):
     def refresh_experts(self) -> None:
         """Copy the base transformer into every expert (after loading base weights)."""
         for expert in self.experts:
-            expert.transformer.load_state_dict(self.base.transformer.state_dict(), strict=True)
+            cast(Expert, expert).transformer.load_state_dict(self.base.transformer.state_dict(), strict=True)
 
     def forward(self, obs: dict[str, torch.Tensor], dense: bool | None = None) -> tuple[torch.Tensor, dict]:
         """``dense`` (default: ``MoEConfig.execution == "dense"``): every expert runs on every row

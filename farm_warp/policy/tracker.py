@@ -81,9 +81,11 @@ class FCTracker(nn.Module):
         self.transformer = Transformer(cfg)
         self.head = mlp(cfg.token_dim, cfg.output_hidden, action_dim)
         if cfg.head_init_scale != 1.0:
+            last = self.head[-1]
+            assert isinstance(last, nn.Linear)  # mlp ends in a Linear
             with torch.no_grad():
-                self.head[-1].weight.mul_(cfg.head_init_scale)
-                self.head[-1].bias.zero_()
+                last.weight.mul_(cfg.head_init_scale)
+                last.bias.zero_()
 
     def encode(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         """Input tokens z_in and the transformer's token 0, z."""

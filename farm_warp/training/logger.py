@@ -55,16 +55,17 @@ class RunLogger:
     def _widen(self, new_fields: list[str]) -> None:
         with open(self.csv_path, newline="") as f:
             rows = list(csv.reader(f))[1:]
-        self._fields = self._fields + new_fields
+        self._fields = (self._fields or []) + new_fields
         self._rewrite(rows)
 
     def _rewrite(self, rows: list[list[str]]) -> None:
         """The CSV as the header and ``rows`` (padded to the header), replaced atomically."""
+        fields = self._fields or []
         tmp = self.csv_path.with_suffix(".csv.tmp")
         with open(tmp, "w", newline="") as f:
             w = csv.writer(f)
-            w.writerow(self._fields)
-            w.writerows(r + [""] * (len(self._fields) - len(r)) for r in rows)
+            w.writerow(fields)
+            w.writerows(r + [""] * (len(fields) - len(r)) for r in rows)
         tmp.replace(self.csv_path)
 
     def close(self) -> None:

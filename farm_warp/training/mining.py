@@ -5,9 +5,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from farm_warp.articulation.config import Physics
 from farm_warp.evaluation.rollout import FAIL_MPJPE, evaluate_clips
 from farm_warp.motion.library import MotionLibrary
-from farm_warp.training.checkpoint import checkpoint_config, policy_from_checkpoint
+from farm_warp.policy.files import policy_from_checkpoint
+from farm_warp.training.checkpoint import checkpoint_config
 from farm_warp.training.config import MINING_SPEED
 from farm_warp.utils.io import write_text_atomic
 
@@ -22,13 +24,13 @@ def mine(
     speed: float = MINING_SPEED,
     threshold: float = FAIL_MPJPE,
     progress: bool = True,
-    physics: str | None = None,
+    physics: Physics | None = None,
 ) -> dict:
     """Run the base policy deterministically on every clip at ``speed``; a clip is mined when its
     global MPJPE exceeds ``threshold`` at any frame. Writes and returns the clip list.
     ``physics``: the engine (SimConfig.physics; default the checkpoint's)."""
-    policy = policy_from_checkpoint(ckpt, device)
     cfg = checkpoint_config(ckpt)
+    policy = policy_from_checkpoint(ckpt, device)
     if physics:
         cfg.env.sim.physics = physics
     return mine_with_policy(

@@ -1,4 +1,5 @@
-"""The training recipes, each one function that returns a complete :class:`TrainConfig`.
+"""The training recipes, each one function that returns a complete :class:`TrainConfig`
+(``wide`` and ``small`` as ``fast`` with what they change).
 
 - ``paper``: FARM's and ProtoMotions' values (FC transformer, absolute PD targets, log-std -2.9,
   one mini-epoch, lr 2e-5 / 1e-4, FARM stage 1e-5 / 5e-5, rough terrain): trains for days.
@@ -20,7 +21,7 @@ import dataclasses
 from collections.abc import Callable
 
 from farm_warp.articulation.config import SimConfig
-from farm_warp.env.config import FARM_SPEEDS, EnvConfig, StartBinsConfig, TerrainConfig
+from farm_warp.env.config import FARM_SPEEDS, EnvConfig, StartBinsConfig, TerrainConfig, TerrainKind
 from farm_warp.policy.config import MoEConfig, MoEVariant, PolicyConfig
 from farm_warp.ppo.config import PPOConfig
 from farm_warp.training.config import EvalConfig, Stage, TrainConfig, set_seed
@@ -36,28 +37,7 @@ def minibatches(num_envs: int, horizon: int, minibatch_size: int) -> int:
     return max(num_envs * horizon // minibatch_size, 1)
 
 
-def residual_env(stage: Stage, num_envs: int, terrain: str, start_bins: StartBinsConfig | None = None) -> EnvConfig:
-    """The env of the residual recipes (fast, wide, small): PD targets around the reference with
-    velocity feed-forward on a 1 rad action scale, termination 0.25 m from the reference."""
-    speed_min, speed_max = stage_speeds(stage)
-    return EnvConfig(
-        num_envs=num_envs,
-        sim=SimConfig(action_scale=1.0),
-        residual_actions=True,
-        terrain=TerrainConfig(kind=terrain),
-        speed_min=speed_min,
-        speed_max=speed_max,
-        termination_distance=0.25,
-        start_bins=start_bins or StartBinsConfig(),
-    )
-
-
-def residual_rates(stage: Stage) -> tuple[float, float]:
-    """Actor and critic learning rates of the residual recipes: 1e-4 / 1e-3, FARM stage 5e-5 / 5e-4."""
-    return (1e-4, 1e-3) if stage == "base" else (5e-5, 5e-4)
-
-
-def paper(stage: Stage, num_envs: int | None = None, terrain: str = "rough") -> TrainConfig:
+def paper(stage: Stage, num_envs: int | None = None, terrain: TerrainKind = "rough") -> TrainConfig:
     """FARM's and ProtoMotions' values: the FC transformer, absolute PD targets, fixed log-std -2.9,
     one mini-epoch of 16384-sample minibatches over 4096 envs x 32 steps (FARM stage: 512 envs,
     minibatches of 2048, lr 1e-5 / 5e-5), gradient clip 50, rough terrain (termination at 0.5 m;
@@ -104,20 +84,29 @@ def paper(stage: Stage, num_envs: int | None = None, terrain: str = "rough") -> 
     )
 
 
-def fast(stage: Stage, num_envs: int | None = None, terrain: str = "flat") -> TrainConfig:
-    """Residual PD targets around the reference with velocity feed-forward (the untrained policy
-    replays the clip; the policy learns corrections), a 128-d two-layer transformer, log-std
-    -2.0 on a 1 rad action scale (0.135 rad, against the paper's 0.17 rad on pi), two epochs of
-    32768-sample minibatches, lr 1e-4 / 1e-3 (FARM stage 5e-5 / 5e-4), flat ground."""
+def fast(stage: Stage, num_envs: int | None = None, terrain: TerrainKind = "flat") -> TrainConfig:
+    """Residual PD targets around the reference with velocity feed-forward on a 1 rad action
+    scale (the untrained policy replays the clip; the policy learns corrections), termination
+    0.25 m from the reference, a 128-d two-layer transformer, log-std -2.0 (0.135 rad, against
+    the paper's 0.17 rad on pi), two epochs of 32768-sample minibatches, lr 1e-4 / 1e-3 (FARM
+    stage 5e-5 / 5e-4), flat ground. ``wide`` and ``small`` are this recipe with overrides."""
     envs = num_envs or 4096
-    actor_lr, critic_lr = residual_rates(stage)
-    env = residual_env(stage, envs, terrain)
+    actor_lr, critic_lr = (1e-4, 1e-3) if stage == "base" else (5e-5, 5e-4)
+    speed_min, speed_max = stage_speeds(stage)
     return TrainConfig(
         stage=stage,
         preset="fast",
         iterations=2000,
         checkpoint_every=50,
-        env=env,
+        env=EnvConfig(
+            num_envs=envs,
+            sim=SimConfig(action_scale=1.0),
+            residual_actions=True,
+            terrain=TerrainConfig(kind=terrain),
+            speed_min=speed_min,
+            speed_max=speed_max,
+            termination_distance=0.25,
+        ),
         policy=PolicyConfig(
             token_dim=128,
             encoder_hidden=(256,),
@@ -142,71 +131,45 @@ def fast(stage: Stage, num_envs: int | None = None, terrain: str = "flat") -> Tr
     )
 
 
-def wide(stage: Stage, num_envs: int | None = None, terrain: str = "flat") -> TrainConfig:
-    """``fast``'s env, exploration and rates with a policy for hundreds of clips (a 256-d,
-    4-layer transformer, a 1024-wide action head and critic) and episodes that start where
-    their clip fails (start bins of 1 s, a 10% uniform floor)."""
-    envs = num_envs or 4096
-    actor_lr, critic_lr = residual_rates(stage)
-    env = residual_env(stage, envs, terrain, start_bins=StartBinsConfig(enabled=True, seconds=1.0, uniform_floor=0.1))
-    return TrainConfig(
-        stage=stage,
-        preset="wide",
-        iterations=4000,
-        checkpoint_every=50,
-        env=env,
-        policy=PolicyConfig(
-            token_dim=256,
-            encoder_hidden=(512,),
-            terrain_hidden=(128,),
-            layers=4,
-            heads=4,
-            feedforward=512,
-            output_hidden=(1024, 1024),
-            critic_hidden=(1024, 1024, 1024),
-            log_std=-2.0,
-            head_init_scale=0.01,
-            moe=MoEConfig(router_hidden=256),
-        ),
-        ppo=PPOConfig(
-            horizon=32,
-            epochs=2,
-            minibatches=minibatches(envs, 32, 32768),
-            actor_lr=actor_lr,
-            critic_lr=critic_lr,
-        ),
-        evaluation=EvalConfig(every=10),
+def wide(stage: Stage, num_envs: int | None = None, terrain: TerrainKind = "flat") -> TrainConfig:
+    """``fast`` with a policy for hundreds of clips (a 256-d, 4-layer transformer, a 1024-wide
+    action head and critic), episodes that start where their clip fails (start bins of 1 s, a
+    10% uniform floor) and twice the iterations."""
+    cfg = fast(stage, num_envs, terrain)
+    cfg.preset, cfg.iterations = "wide", 4000
+    cfg.env.start_bins = StartBinsConfig(enabled=True, seconds=1.0, uniform_floor=0.1)
+    cfg.policy = dataclasses.replace(
+        cfg.policy,
+        token_dim=256,
+        encoder_hidden=(512,),
+        layers=4,
+        feedforward=512,
+        output_hidden=(1024, 1024),
+        critic_hidden=(1024, 1024, 1024),
+        moe=dataclasses.replace(cfg.policy.moe, router_hidden=256),
     )
+    return cfg
 
 
-def small(stage: Stage, num_envs: int | None = None, terrain: str = "flat") -> TrainConfig:
-    """``fast``'s recipe at CPU scale: a 64-d two-layer policy, 16 envs, four epochs of four
-    minibatches, 50 iterations: a few minutes on two cores."""
-    envs = num_envs or 16
-    actor_lr, critic_lr = residual_rates(stage)
-    env = residual_env(stage, envs, terrain)
-    return TrainConfig(
-        stage=stage,
-        preset="small",
-        iterations=50,
-        checkpoint_every=25,
-        env=env,
-        policy=PolicyConfig(
-            token_dim=64,
-            encoder_hidden=(128,),
-            terrain_hidden=(64,),
-            layers=2,
-            heads=2,
-            feedforward=128,
-            output_hidden=(256, 256),
-            critic_hidden=(256, 256),
-            log_std=-2.0,
-            head_init_scale=0.01,
-            moe=MoEConfig(router_hidden=64),
-        ),
-        ppo=PPOConfig(horizon=32, epochs=4, minibatches=4, actor_lr=actor_lr, critic_lr=critic_lr),
-        evaluation=EvalConfig(every=25),
+def small(stage: Stage, num_envs: int | None = None, terrain: TerrainKind = "flat") -> TrainConfig:
+    """``fast`` at CPU scale: 16 envs, a 64-d two-layer policy, four epochs of four minibatches,
+    50 iterations: a few minutes on two cores."""
+    cfg = fast(stage, num_envs or 16, terrain)
+    cfg.preset, cfg.iterations, cfg.checkpoint_every = "small", 50, 25
+    cfg.policy = dataclasses.replace(
+        cfg.policy,
+        token_dim=64,
+        encoder_hidden=(128,),
+        terrain_hidden=(64,),
+        heads=2,
+        feedforward=128,
+        output_hidden=(256, 256),
+        critic_hidden=(256, 256),
+        moe=dataclasses.replace(cfg.policy.moe, router_hidden=64),
     )
+    cfg.ppo = dataclasses.replace(cfg.ppo, epochs=4, minibatches=4)
+    cfg.evaluation = dataclasses.replace(cfg.evaluation, every=25)
+    return cfg
 
 
 PRESETS: dict[str, Callable[..., TrainConfig]] = {"paper": paper, "fast": fast, "wide": wide, "small": small}
@@ -221,7 +184,7 @@ def make_config(
     seed: int = 0,
     variant: MoEVariant = "res_moe",
     bf16: bool = False,
-    terrain: str | None = None,
+    terrain: TerrainKind | None = None,
 ) -> TrainConfig:
     """A preset's configuration for a stage, with the command line's choices applied."""
     if preset not in PRESETS:

@@ -11,21 +11,13 @@ import torch
 
 from farm_warp import skeleton as sk
 from farm_warp.env import TrackingEnv
-from farm_warp.kernels import rewards as reward_kernels
+from farm_warp.env.config import REWARD_TERMS
 from farm_warp.motion.library import MotionLibrary
 from farm_warp.policy.actor_critic import ActorCritic
+from farm_warp.policy.files import CheckpointError, load_policy_weights, save_checkpoint, weights_fingerprint
 from farm_warp.policy.moe import load_strict
 from farm_warp.ppo import PPO, RolloutStorage
-from farm_warp.training.checkpoint import (
-    CheckpointError,
-    Start,
-    check_base,
-    check_resumable,
-    check_stage,
-    load_policy_weights,
-    save_checkpoint,
-    weights_fingerprint,
-)
+from farm_warp.training.checkpoint import Start, check_base, check_resumable, check_stage
 from farm_warp.training.config import TrainConfig
 from farm_warp.training.device_sums import DeviceSums
 from farm_warp.training.logger import RunLogger
@@ -70,8 +62,10 @@ class Trainer:
         self.manifest = self.env.motions.manifest()
         shapes = self.env.observation_shapes
         self.policy = ActorCritic(cfg.policy, shapes, sk.NUM_DOFS, moe=cfg.uses_moe).to(self.device)
-        self.base_checkpoint_path = None
-        self.base_fingerprint = None  # the base's weights (FARM): evaluate checks a FARM file against its base
+        self.base_checkpoint_path: str | None = None
+        self.base_fingerprint: str | None = (
+            None  # the base's weights (FARM): evaluate checks a FARM file against its base
+        )
         if cfg.stage == "farm" and resume is None:
             if start is None or start.mode != "fine_tune":
                 raise ValueError("a FARM run starts from a base policy: Start.fine_tune(base checkpoint)")
@@ -325,13 +319,13 @@ class Trainer:
             "episode/success": totals["success"] / episodes,
             "episode/return": totals["return"] / episodes,
         }
-        for name, v in zip(reward_kernels.TERMS, totals["terms"], strict=True):
+        for name, v in zip(REWARD_TERMS, totals.vector("terms"), strict=True):
             values[f"reward/{name}"] = v / n
         if policy.is_moe:
-            for k, count in enumerate(totals["usage"]):
+            for k, count in enumerate(totals.vector("usage")):
                 values[f"moe/experts_{k}"] = count / n
         if "start_stats" in totals:  # each rank draws from its own bins: the ranks' mean
-            entropy, top = (v / self.dist.world_size for v in totals["start_stats"])
+            entropy, top = (v / self.dist.world_size for v in totals.vector("start_stats"))
             values["starts/entropy"] = entropy
             values["starts/top10_share"] = top
         return values
@@ -455,7 +449,7 @@ class Trainer:
         self.base_checkpoint_path = where
         self.base_fingerprint = weights_fingerprint(base["policy"])
 
-    def _make_average(self, resume: dict | None) -> WeightAverage | None:
+    def _make_average(self, resume: dict | None) -> WeightAverage[ActorCritic] | None:
         """The weight average (cfg.weight_average_decay), made after the policy is loaded; a resumed
         run's own average when its checkpoint kept one (``policy_train`` beside it)."""
         decay = self.cfg.weight_average_decay

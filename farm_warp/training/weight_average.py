@@ -12,21 +12,24 @@ the initial weights after 40 updates.
 from __future__ import annotations
 
 import copy
+from typing import Generic, TypeVar
 
 import torch
 from torch import nn
 
+M = TypeVar("M", bound=nn.Module)
 
-class WeightAverage:
+
+class WeightAverage(Generic[M]):
     """``average <- decay * average + (1 - decay) * weights`` after every update, for every
     floating-point parameter and buffer (the normalisers' statistics too); other tensors are
     copied. It starts at the policy's weights when it is made."""
 
-    def __init__(self, policy: nn.Module, decay: float):
+    def __init__(self, policy: M, decay: float):
         if not 0.0 < decay < 1.0:
             raise ValueError(f"the weight average's decay must lie in (0, 1), got {decay}")
         self.decay = decay
-        self.model = copy.deepcopy(policy).requires_grad_(False)
+        self.model: M = copy.deepcopy(policy).requires_grad_(False)
 
     @torch.no_grad()
     def update(self, policy: nn.Module) -> None:

@@ -81,8 +81,9 @@ def launched_by_torchrun() -> bool:
     return int(os.environ.get("WORLD_SIZE", "1")) > 1
 
 
-def init_from_env(device: str | None) -> tuple[Dist, str]:
-    """Join the process group torchrun set up; returns the Dist and this rank's device."""
+def init_from_env(device: str | None) -> tuple[Dist, str | None]:
+    """Join the process group torchrun set up; returns the Dist and this rank's device (outside
+    torchrun, ``device`` as given: None still means "choose")."""
     if not launched_by_torchrun():
         return SINGLE, device
     rank, world = int(os.environ["RANK"]), int(os.environ["WORLD_SIZE"])

@@ -1,0 +1,282 @@
+"""Policy files: the checkpoint format, read strictly and written atomically, and the policy
+rebuilt from one. Loaded with ``weights_only=True`` (no arbitrary unpickling).
+
+A training checkpoint holds the policy (and normalisers), the optimisers, the counters, every
+RNG state, the env's state, the training config and the motion manifest (``Trainer.state_dict``;
+``training/checkpoint.py`` says how a run starts from one). A weights-only file keeps what
+evaluating, mining and fine-tuning need (``WEIGHTS_KEYS``). With weight averaging ``policy`` is
+the average, the weights that were evaluated, and ``policy_train`` the raw weights.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import warnings
+from pathlib import Path
+
+import torch
+
+from farm_warp import skeleton as sk
+from farm_warp.policy.actor_critic import ActorCritic
+from farm_warp.policy.config import PolicyConfig
+from farm_warp.policy.moe import load_strict
+from farm_warp.utils.configs import from_dict
+from farm_warp.utils.io import atomic_path
+
+FORMAT = "farm_warp.checkpoint/1"
+
+
+class CheckpointError(ValueError):
+    def __init__(self, path: str | Path, problem: str):
+        super().__init__(f"{path}: {problem}")
+
+
+def save_checkpoint(path: str | Path, payload: dict) -> Path:
+    path = Path(path)
+    with atomic_path(path, suffix=".pt") as tmp:
+        torch.save({"format": FORMAT, **payload}, tmp)
+    return path
+
+
+def load_checkpoint(path: str | Path) -> dict:
+    path = Path(path)
+    if path.is_dir():
+        path = path / "checkpoints" / "latest.pt"
+    if not path.exists():
+        raise CheckpointError(path, "no such checkpoint")
+    try:
+        with warnings.catch_warnings():  # torch's own notes on foreign files; the error below says it
+            warnings.simplefilter("ignore")
+            ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # truncated file, foreign pickle, not a torch file
+        raise CheckpointError(path, _unreadable(path, e)) from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
+        got = ckpt.get("format") if isinstance(ckpt, dict) else type(ckpt).__name__
+        raise CheckpointError(path, f"not a farm_warp checkpoint (format {got!r}, expected {FORMAT!r})")
+    for key in ("config", "policy", "obs_shapes", "is_moe"):
+        if key not in ckpt:
+            raise CheckpointError(path, f"incomplete checkpoint: no '{key}'")
+    if "critic_file" in ckpt:
+        _join_critic(ckpt, path)
+    ckpt["path"] = str(path)
+    return ckpt
+
+
+def critic_path(path: str | Path) -> Path:
+    """Where a weights-only file written with ``critic_apart`` keeps its critic: beside it."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}_critic{path.suffix}")
+
+
+def _join_critic(ckpt: dict, path: Path) -> None:
+    """The critic a weights-only file keeps apart, back into its policy: every loader sees one
+    whole policy, and a file without its own critic is an error, never a fresh critic."""
+    cpath = path.parent / str(ckpt.pop("critic_file"))
+    if not cpath.exists():
+        raise CheckpointError(path, f"keeps its critic apart in {cpath.name}, which is missing beside it")
+    try:
+        part = torch.load(cpath, map_location="cpu", weights_only=True)
+    except Exception as e:
+        raise CheckpointError(cpath, _unreadable(cpath, e)) from None
+    if not isinstance(part, dict) or part.get("format") != CRITIC_FORMAT:
+        raise CheckpointError(cpath, f"not a farm_warp critic file (expected format {CRITIC_FORMAT!r})")
+    if part.get("actor_fingerprint") != weights_fingerprint(ckpt["policy"]):
+        raise CheckpointError(cpath, f"is the critic of other weights than {path.name}'s (written by another export)")
+    ckpt["policy"].update(part["critic"])
+
+
+def _unreadable(path: Path, error: Exception) -> str:
+    """One line saying what the file is instead, without torch's multi-line text."""
+    import zipfile
+
+    expected = "expected a .pt checkpoint written by farm_warp.train or farm_warp.export"
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = z.namelist()
+    except (zipfile.BadZipFile, OSError):
+        names = None
+    if names is not None and names and all(n.endswith(".npy") for n in names):
+        return f"is a numpy .npz archive (a motion file?), not a checkpoint; {expected}"
+    with open(path, "rb") as f:
+        head = f.read(4)
+    if head == b"PK\x03\x04" and names is None:
+        return f"is truncated or damaged (an incomplete zip archive); {expected}"
+    if names is None and head[:1] == b"\x80":
+        return f"is a plain pickle, which is never loaded (untrusted code); {expected}"
+    if names is None:
+        return f"is not a torch file (neither a zip archive nor a pickle); {expected}"
+    kind = type(error).__name__
+    first = str(error).strip().splitlines()[0][:160] if str(error).strip() else ""
+    return f"cannot be read as a checkpoint ({kind}: {first}); {expected}"
+
+
+def policy_config(ckpt: dict) -> PolicyConfig:
+    """The architecture a checkpoint's policy was built with (its config's ``policy`` part)."""
+    try:
+        return from_dict(PolicyConfig, ckpt["config"]["policy"], where="checkpoint policy config")
+    except (KeyError, TypeError, ValueError) as e:
+        raise CheckpointError(
+            ckpt.get("path", "checkpoint"), f"policy config does not match this farm_warp ({e})"
+        ) from None
+
+
+def policy_from_checkpoint(ckpt: dict, device: str | torch.device) -> ActorCritic:
+    """Rebuild the ActorCritic the checkpoint was trained with and load its weights strictly."""
+    shapes = {k: tuple(v) for k, v in ckpt["obs_shapes"].items()}
+    policy = ActorCritic(policy_config(ckpt), shapes, ckpt.get("action_dim", sk.NUM_DOFS), moe=bool(ckpt["is_moe"]))
+    load_policy_weights(policy, ckpt)
+    return policy.to(device)
+
+
+def load_policy_weights(policy: ActorCritic, ckpt: dict, hint: str = "") -> None:
+    """The checkpoint's policy weights into ``policy``, strictly: a mismatch is a CheckpointError
+    naming the file and every missing, unexpected or mis-shaped key (then ``hint``)."""
+    try:
+        load_strict(policy, ckpt["policy"], "the checkpoint's policy")
+    except ValueError as e:
+        raise CheckpointError(ckpt.get("path", "checkpoint"), f"{e}{hint}") from None
+
+
+# What a weights-only file keeps: enough to evaluate, mine, fine-tune from, and report.
+WEIGHTS_KEYS = (
+    "config",
+    "obs_shapes",
+    "action_dim",
+    "is_moe",
+    "motion_specs",
+    "motion_manifest",
+    "iteration",
+    "env_steps",
+    "train_seconds",
+    "eval",
+    "base_checkpoint",
+    "base_fingerprint",
+    "averaged_from",
+)
+NORMALIZER_PREFIXES = ("obs_norm.", "value_norm.")  # kept at full precision in weights-only files
+
+
+def weights_fingerprint(policy: dict[str, torch.Tensor]) -> str:
+    """A short hash of a policy's weights that a float16 weights-only copy shares with its
+    float32 original: float weights are hashed as float16, the normalisers (which the copy keeps
+    as they are) byte for byte. A FARM run records its base's; evaluate checks the pair."""
+    h = hashlib.sha256()
+    for k in sorted(policy):
+        v = policy[k].detach().cpu()
+        if v.is_floating_point() and not k.startswith(NORMALIZER_PREFIXES):
+            v = v.half()
+        h.update(k.encode())
+        h.update(str(tuple(v.shape)).encode())
+        h.update(v.contiguous().reshape(-1).view(torch.uint8).numpy().tobytes())
+    return h.hexdigest()[:16]
+
+
+def check_pair(base: dict, farm: dict) -> str | None:
+    """Why ``farm`` was not fine-tuned from ``base`` (None if it was, by the weights it recorded)."""
+    recorded = farm.get("base_fingerprint")
+    where = farm.get("path", "checkpoint")
+    if recorded is None:
+        return f"{where} does not record which base it was fine-tuned from (trained before base fingerprints)"
+    found = weights_fingerprint(base["policy"])
+    if recorded != found:
+        return (
+            f"{where} was fine-tuned from a base with weights {recorded}, not from {base.get('path', 'the base')} "
+            f"({found}): the comparison is not FARM against its own base"
+        )
+    return None
+
+
+def weights_only(ckpt: dict, half: bool = True) -> dict:
+    """A checkpoint without optimiser, RNG and env state (not resumable; loadable by evaluate and
+    as --base-checkpoint). ``half``: float32 weights stored as float16 (the normalisers' counts
+    and statistics stay float32 / float64, where the precision matters)."""
+    policy = {}
+    for k, v in ckpt["policy"].items():
+        keep = not half or v.dtype != torch.float32 or k.startswith(NORMALIZER_PREFIXES)
+        policy[k] = v if keep else v.half()
+    out = {k: ckpt[k] for k in WEIGHTS_KEYS if k in ckpt}
+    out.update({"format": FORMAT, "policy": policy, "weights_only": True})
+    return out
+
+
+CRITIC_FORMAT = "farm_warp.critic/1"
+CRITIC_PREFIX = "critic."
+
+
+def save_weights(ckpt: dict, path: str | Path, half: bool = True, critic_apart: bool = False) -> list[Path]:
+    """A weights-only file at ``path``. ``critic_apart``: the critic goes to ``critic_path(path)``
+    beside it (the wide critic alone is about 19 MB in float16), paired by a fingerprint of the
+    rest; loaders join the two and refuse either one alone. Returns the files written."""
+    path = Path(path)
+    out = weights_only(ckpt, half)
+    parts = [(path, out)]
+    if critic_apart:
+        critic = {k: v for k, v in out["policy"].items() if k.startswith(CRITIC_PREFIX)}
+        if not critic:
+            raise CheckpointError(ckpt.get("path", "checkpoint"), "its policy has no critic to keep apart")
+        out["policy"] = {k: v for k, v in out["policy"].items() if k not in critic}
+        cpath = critic_path(path)
+        out["critic_file"] = cpath.name
+        part = {"format": CRITIC_FORMAT, "critic": critic, "actor_fingerprint": weights_fingerprint(out["policy"])}
+        parts.insert(0, (cpath, part))  # the critic first: the file naming it never exists without it
+    for where, payload in parts:
+        with atomic_path(where, suffix=".pt") as tmp:
+            torch.save(payload, tmp)
+    return [where for where, _ in reversed(parts)]
+
+
+def average_checkpoints(ckpts: list[dict]) -> dict:
+    """The mean of several checkpoints' policy weights (checkpoint averaging), as a weights-only
+    checkpoint: nearby iterates of one run average out the noise of their last updates.
+
+    Every floating-point tensor (the normalisers' statistics too) is averaged in float64 and kept
+    in the widest input dtype; integer tensors must agree. The checkpoints must share the policy
+    architecture, the observation shapes and the stage. The config, counters and motion manifest
+    are the latest (highest iteration) checkpoint's; its in-training evaluation is dropped, since
+    it scored other weights; ``averaged_from`` lists the sources."""
+    if not ckpts:
+        raise ValueError("average_checkpoints needs at least one checkpoint")
+    latest = max(ckpts, key=lambda c: int(c.get("iteration", 0)))
+    ref_where = latest.get("path", "checkpoint")
+    for c in ckpts:
+        where = c.get("path", "checkpoint")
+        if bool(c["is_moe"]) != bool(latest["is_moe"]):
+            raise CheckpointError(
+                where, f"{'a MoE' if c['is_moe'] else 'a base'} policy cannot be averaged with {ref_where}'s"
+            )
+        if c["config"].get("policy") != latest["config"].get("policy"):
+            raise CheckpointError(
+                where,
+                f"its policy config differs from {ref_where}'s; only checkpoints of one "
+                "policy architecture can be averaged",
+            )
+        if {k: tuple(v) for k, v in c["obs_shapes"].items()} != {k: tuple(v) for k, v in latest["obs_shapes"].items()}:
+            raise CheckpointError(where, f"observation shapes {c['obs_shapes']} differ from {ref_where}'s")
+        policy_from_checkpoint(c, "cpu")  # every key and shape, strictly (names the file)
+    policy = {}
+    for k, ref in latest["policy"].items():
+        values = [c["policy"][k] for c in ckpts]
+        if ref.is_floating_point():
+            dtype = functools.reduce(torch.promote_types, (v.dtype for v in values))
+            policy[k] = (sum(v.double() for v in values) / len(values)).to(dtype)
+            continue
+        for c, v in zip(ckpts, values, strict=True):
+            if not torch.equal(v, ref):
+                raise CheckpointError(
+                    c.get("path", "checkpoint"),
+                    f"{k} (not floating point) differs from {ref_where}'s and cannot be averaged",
+                )
+        policy[k] = ref
+    out = weights_only(dict(latest, policy=policy), half=False)
+    out.pop("eval", None)
+    out["averaged_from"] = [
+        {
+            "path": str(c.get("path", "")),
+            "iteration": int(c.get("iteration", 0)),
+            "env_steps": int(c.get("env_steps", 0)),
+        }
+        for c in ckpts
+    ]
+    out["path"] = f"mean of {len(ckpts)} checkpoints"
+    return out
