@@ -154,3 +154,28 @@ def test_c_engine_is_refused_by_name_where_it_cannot_run():
     if torch.cuda.is_available():
         with pytest.raises(ValueError, match="runs on the CPU only"):
             HumanoidWorlds(1, "cuda", SimConfig(physics="mujoco_c"))
+
+
+@pytest.mark.parametrize("pd_mode", ["implicit", "explicit"])
+def test_the_c_engine_step_replays_graphs_around_its_rollouts(embedded_library, pd_mode):
+    """On the C engine an env step is Warp CPU graphs with the rollouts between them (one rollout
+    a step with position actuators, one a substep with explicit torques), and it gives what the
+    same launches give uncaptured, bit for bit."""
+    from farm_warp.env import EnvConfig, TrackingEnv
+
+    runs, graphs = [], []
+    for use_graph in (True, False):
+        cfg = EnvConfig(num_envs=3, seed=4)
+        cfg.sim.physics, cfg.sim.use_graph, cfg.sim.pd_mode, cfg.sim.cpu_threads = "mujoco_c", use_graph, pd_mode, 1
+        env = TrackingEnv(cfg, embedded_library, "cpu")
+        out = []
+        for s in range(6):
+            obs, reward, *_ = env.step(_actions(s, 3))
+            out.append((reward.clone(), obs["self"].clone(), env.art.joint_q.clone()))
+        runs.append(out)
+        graphs.append(env._step_graph.graphs)  # white-box: how the step was cut
+    rollouts = 1 if pd_mode == "implicit" else SimConfig().substeps
+    assert graphs == [rollouts + 1, 0]
+    for captured, plain in zip(*runs, strict=True):
+        for a, b in zip(captured, plain, strict=True):
+            assert torch.equal(a, b)

@@ -147,8 +147,8 @@ class HumanoidWorlds:
         # What kernels outside this class read and write (the env's step): the same arrays after
         # every control step, since an even number of substeps swaps the state buffers back.
         self.arrays = WorldArrays(*state_arrays(self.state_0), self._body_lin_vel, self._action_offset, self._power)
-        self._graph = capture_graph(self.simulate, dev) if config.use_graph and self.capturable else None
-        self.stand_all()
+        self._step = StepGraph(self.segments(), dev, capture=config.use_graph)
+        self.stand_all()  # undoes the warm-up step of the capture
 
     def stand_all(self) -> None:
         """Every world in the zero pose at rest, soles just above the ground, solver buffers cleared."""
@@ -158,11 +158,6 @@ class HumanoidWorlds:
         root_quat = torch.tensor([0.0, 0.0, 0.0, 1.0], device=self.torch_device).repeat(n, 1)
         self.actions.zero_()
         self.reset(torch.arange(n, device=self.torch_device), root_pos, root_quat, zeros)
-
-    @property
-    def capturable(self) -> bool:
-        """Whether a control step can be captured as a graph (MuJoCo's C engine runs outside Warp)."""
-        return self.c_engine is None
 
     # ------------------------------------------------------------------ views
     def _make_views(self) -> None:
@@ -190,25 +185,37 @@ class HumanoidWorlds:
         self.power = wp.to_torch(self._power)  # (N,) mean over substeps of sum |tau * qd|, W
 
     # ------------------------------------------------------------------ stepping
-    def simulate(self) -> None:
-        """The control step's launches (what :meth:`step` replays as a graph): PD targets from
-        ``actions``, then the physics substeps. For callers that capture their own graph."""
-        cfg, n, dev = self.config, self.num_worlds, self.device
+    def segments(self) -> list[Segment]:
+        """The control step (PD targets from ``actions``, then the physics substeps) as Warp
+        launches and host calls, for :class:`StepGraph`: one run of launches on MuJoCo Warp; on
+        MuJoCo's C engine, launches around each rollout, which runs on the host between them."""
+        if self.c_engine is None:
+            return [
+                Segment(self._actions_to_targets),
+                Segment(self._substeps_warp),
+                Segment(self._update_body_velocities),
+            ]
+        c = self.c_engine
+        segments = [Segment(self._actions_to_targets)]
+        for _ in range(self.config.substeps // c.steps):
+            segments += [Segment(self._load_rollout), Segment(c.run, host=True), Segment(self._store_rollout)]
+        return [*segments, Segment(self._forward_kinematics), Segment(self._update_body_velocities)]
+
+    def _actions_to_targets(self) -> None:
         wp.launch(
             pd_kernels.actions_to_targets,
-            dim=(n, sk.NUM_DOFS),
+            dim=(self.num_worlds, sk.NUM_DOFS),
             inputs=[self._actions, self._action_offset, self.action_scale, COORDS_PER_WORLD, 7],
             outputs=[self.control.joint_target_q, self._targets, self._power],
-            device=dev,
+            device=self.device,
         )
-        if self.c_engine is not None:
-            self._simulate_c(self.c_engine)
-        else:
-            for _ in range(cfg.substeps):
-                self._pd_torques(self.state_0)
-                self.solver.step(self.state_0, self.state_1, self.control, None, cfg.physics_dt)
-                self.state_0, self.state_1 = self.state_1, self.state_0
-        self._update_body_velocities()
+
+    def _substeps_warp(self) -> None:
+        cfg = self.config
+        for _ in range(cfg.substeps):
+            self._pd_torques(self.state_0)
+            self.solver.step(self.state_0, self.state_1, self.control, None, cfg.physics_dt)
+            self.state_0, self.state_1 = self.state_1, self.state_0
 
     def _pd_torques(self, state) -> None:
         """One substep's PD torques from ``state`` (into joint_f too in explicit mode) and power."""
@@ -234,21 +241,27 @@ class HumanoidWorlds:
             device=self.device,
         )
 
-    def _simulate_c(self, c: MuJoCoCStepper) -> None:
-        """The substeps on MuJoCo's C engine, in rollouts of ``steps`` substeps each (all of the
-        control step with position actuators; one with explicit torques). The PD torques and power
-        of the substeps inside a rollout come from the states it returns, as on MuJoCo Warp."""
-        com, s0, s1 = self.root_com, state_arrays(self.state_0), state_arrays(self.state_1)
-        for _ in range(self.config.substeps // c.steps):
-            self._pd_torques(self.state_0)
-            c.load(s0.joint_q, s0.joint_qd, com, COORDS_PER_WORLD, DOFS_PER_WORLD)
-            c.set_controls(self._targets, present(self.control.joint_f, "control.joint_f"), DOFS_PER_WORLD)
-            c.run()
-            for step in range(c.steps - 1):
-                c.store(step, s1.joint_q, s1.joint_qd, com, COORDS_PER_WORLD, DOFS_PER_WORLD)
-                self._pd_torques(self.state_1)
-            c.store(c.steps - 1, s0.joint_q, s0.joint_qd, com, COORDS_PER_WORLD, DOFS_PER_WORLD)
-        self._forward_kinematics(None)  # MuJoCo's body poses stay in the rollout: Newton's FK
+    # MuJoCo's C engine steps the worlds in rollouts of ``steps`` substeps each (all of the control
+    # step with position actuators; one with explicit torques). The PD torques and power of the
+    # substeps inside a rollout come from the states it returns, as on MuJoCo Warp; the body poses
+    # stay in the rollout, so Newton's FK follows the last one.
+    def _load_rollout(self) -> None:
+        c, s0 = self._c(), state_arrays(self.state_0)
+        self._pd_torques(self.state_0)
+        c.load(s0.joint_q, s0.joint_qd, self.root_com, COORDS_PER_WORLD, DOFS_PER_WORLD)
+        c.set_controls(self._targets, present(self.control.joint_f, "control.joint_f"), DOFS_PER_WORLD)
+
+    def _store_rollout(self) -> None:
+        c, s0, s1 = self._c(), state_arrays(self.state_0), state_arrays(self.state_1)
+        for step in range(c.steps - 1):
+            c.store(step, s1.joint_q, s1.joint_qd, self.root_com, COORDS_PER_WORLD, DOFS_PER_WORLD)
+            self._pd_torques(self.state_1)
+        c.store(c.steps - 1, s0.joint_q, s0.joint_qd, self.root_com, COORDS_PER_WORLD, DOFS_PER_WORLD)
+
+    def _c(self) -> MuJoCoCStepper:
+        if self.c_engine is None:
+            raise RuntimeError("these worlds step on MuJoCo Warp, not MuJoCo's C engine")
+        return self.c_engine
 
     def _update_body_velocities(self) -> None:
         wp.launch(
@@ -263,10 +276,7 @@ class HumanoidWorlds:
         """One control step: PD targets from ``self.actions`` (or ``actions``), 4 physics substeps."""
         if actions is not None:
             self.set_actions(actions)
-        if self._graph is not None:
-            wp.capture_launch(self._graph)
-        else:
-            self.simulate()
+        self._step()
 
     def set_actions(self, actions: torch.Tensor) -> None:
         check_action_shape(actions, self.num_worlds)
@@ -382,7 +392,7 @@ class HumanoidWorlds:
         self._forward_kinematics(mask)
         self._update_body_velocities()
 
-    def _forward_kinematics(self, mask: wp.array | None) -> None:
+    def _forward_kinematics(self, mask: wp.array | None = None) -> None:
         """Body poses and COM velocities of the (masked) worlds from joint_q / joint_qd."""
         import newton
 
@@ -493,13 +503,53 @@ def present(array: wp.array | None, what: str) -> wp.array:
     return array
 
 
-def capture_graph(step: Callable[[], None], device: wp.Device):
-    """``step``'s launches as a graph (CUDA, or Warp's CPU graph), after one warm-up call that
-    compiles the kernels and lets the solver allocate outside the capture."""
-    step()
-    with wp.ScopedCapture(device=device) as capture:
-        step()
-    return capture.graph
+@dataclass(frozen=True)
+class Segment:
+    """Part of a step: Warp launches (which a graph can capture), or a call on the host."""
+
+    run: Callable[[], None]
+    host: bool = False
+
+
+class StepGraph:
+    """A step made of segments: each run of Warp launches between host calls is replayed as one
+    captured graph (CUDA, or Warp's CPU graph), and the host calls (MuJoCo's C rollouts) run
+    between the graphs. ``capture`` False runs the launches as they are. Capturing takes one
+    warm-up step, which compiles the kernels and lets the solver allocate outside the capture:
+    the owner undoes it."""
+
+    def __init__(self, segments: list[Segment], device: wp.Device, capture: bool = True):
+        runs: list[Segment] = []
+        for s in segments:  # adjacent launches become one run, one graph
+            if runs and not s.host and not runs[-1].host:
+                runs[-1] = Segment(_chain(runs[-1].run, s.run))
+            else:
+                runs.append(s)
+        self.graphs = 0
+        self._calls = [s.run for s in runs]
+        if capture:
+            for call in self._calls:
+                call()
+            self._calls = [s.run if s.host else self._captured(s.run, device) for s in runs]
+
+    def _captured(self, launches: Callable[[], None], device: wp.Device) -> Callable[[], None]:
+        with wp.ScopedCapture(device=device) as capture:
+            launches()
+        self.graphs += 1
+        graph = capture.graph
+        return lambda: wp.capture_launch(graph)
+
+    def __call__(self) -> None:
+        for call in self._calls:
+            call()
+
+
+def _chain(*calls: Callable[[], None]) -> Callable[[], None]:
+    def run() -> None:
+        for call in calls:
+            call()
+
+    return run
 
 
 def check_action_shape(actions, num_worlds: int) -> None:

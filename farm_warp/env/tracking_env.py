@@ -20,7 +20,7 @@ import torch
 import warp as wp
 
 from farm_warp import skeleton as sk
-from farm_warp.articulation.humanoid import HumanoidWorlds, capture_graph, check_action_shape, resolve_device
+from farm_warp.articulation.humanoid import HumanoidWorlds, Segment, StepGraph, check_action_shape, resolve_device
 from farm_warp.env.config import EnvConfig
 from farm_warp.env.start_bins import StartBins
 from farm_warp.env.terrain import Terrain
@@ -129,12 +129,12 @@ class TrackingEnv:
         self.reference_joint_q = t(self._ref_q)
         self._reset_mask = self.art.reset_buffers()["mask"]
 
-        self._graph = None
         self.reset()
-        if cfg.sim.use_graph and self.art.capturable:
-            state = self._save_episode_state()
-            self._graph = capture_graph(self._step_kernels, dev)
-            self._restore_episode_state(state)  # undo the two steps the capture took
+        state = self._save_episode_state() if cfg.sim.use_graph else None
+        steps = [Segment(self._before_physics), *self.art.segments(), Segment(self._after_physics)]
+        self._step_graph = StepGraph(steps, dev, capture=cfg.sim.use_graph)
+        if state is not None:
+            self._restore_episode_state(state)  # undo the capture's warm-up step
 
     # ------------------------------------------------------------------ public API
     def reset(
@@ -171,10 +171,7 @@ class TrackingEnv:
         """Apply actions (N, 69) in [-1, 1]; returns obs, reward, terminated, truncated, info."""
         self._check_actions(actions)
         self.art.actions.copy_(actions)
-        if self._graph is not None:
-            wp.capture_launch(self._graph)
-        else:
-            self._step_kernels()
+        self._step_graph()
         return self.obs, self.reward, self.terminated, self.truncated, self.info
 
     def state_dict(self) -> dict[str, torch.Tensor]:
@@ -255,18 +252,20 @@ class TrackingEnv:
         self._observe()
 
     # ------------------------------------------------------------------ the step
-    def _step_kernels(self) -> None:
-        n, dev = self.num_envs, self.device
+    # A step is these launches around the worlds' control step, replayed as captured graphs.
+    def _before_physics(self) -> None:
         if self.config.residual_actions:
             self._sample_reference_joints(lead=self.dt, q=self._next_q, qd=self._next_qd)
             wp.launch(
                 pd_kernels.reference_offset,
-                dim=(n, sk.NUM_DOFS),
+                dim=(self.num_envs, sk.NUM_DOFS),
                 inputs=[self._next_q, self._next_qd, self.art.kp, self.art.kd],
                 outputs=[self.art.arrays.action_offset],
-                device=dev,
+                device=self.device,
             )
-        self.art.simulate()
+
+    def _after_physics(self) -> None:
+        n, dev = self.num_envs, self.device
         wp.launch(ep.advance_time, dim=n, inputs=[self._speed, self.dt], outputs=[self._time, self._step], device=dev)
         self._sample_now()
         self._score(self._reward_params)
