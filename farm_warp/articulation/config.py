@@ -10,6 +10,14 @@ Physics = Literal["auto", "mujoco_warp", "mujoco_c"]
 PHYSICS: tuple[str, ...] = get_args(Physics)
 
 
+def device_name_problem(device: object) -> str | None:
+    """Why ``device`` is no device name ('cpu', 'cuda' or 'cuda:N'), or None: checked before
+    Warp loads (the CLIs) and when the worlds are built."""
+    if isinstance(device, str) and (device in ("cpu", "cuda") or (device.startswith("cuda:") and device[5:].isdigit())):
+        return None
+    return f"unknown device {device!r}: use 'cpu', 'cuda' or 'cuda:N'"
+
+
 def resolve_physics(physics: str, on_cuda: bool) -> str:
     """The engine ``physics`` names on this device. ``auto``: MuJoCo Warp on a GPU, MuJoCo's C
     engine on a CPU (the same trajectories to under 1e-6 m per control step, and the env step

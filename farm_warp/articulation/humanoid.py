@@ -12,6 +12,7 @@ applies forward kinematics to it).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, NamedTuple
@@ -21,7 +22,7 @@ import torch
 import warp as wp
 
 from farm_warp import skeleton as sk
-from farm_warp.articulation.config import SimConfig, resolve_physics
+from farm_warp.articulation.config import SimConfig, device_name_problem, resolve_physics
 from farm_warp.assets import asset_dir
 from farm_warp.kernels import pd as pd_kernels
 from farm_warp.kernels import state as state_kernels
@@ -43,8 +44,9 @@ def resolve_device(device: str | None) -> wp.Device:
 
     if device is None:
         device = "cuda" if wp.is_cuda_available() else "cpu"
-    if not isinstance(device, str) or not (device == "cpu" or device == "cuda" or device.startswith("cuda:")):
-        raise ValueError(f"unknown device {device!r}: use 'cpu', 'cuda' or 'cuda:N'")
+    problem = device_name_problem(device)
+    if problem:
+        raise ValueError(problem)
     if device.startswith("cuda") and not wp.is_cuda_available():
         raise ValueError(f"device {device!r} requested but Warp sees no CUDA device on this machine; use 'cpu'")
     try:
@@ -198,7 +200,8 @@ class HumanoidWorlds:
         c = self.c_engine
         segments = [Segment(self._actions_to_targets)]
         for _ in range(self.config.substeps // c.steps):
-            segments += [Segment(self._load_rollout), Segment(c.run, host=True), Segment(self._store_rollout)]
+            load, store = functools.partial(self._load_rollout, c), functools.partial(self._store_rollout, c)
+            segments += [Segment(load), Segment(c.run, host=True), Segment(store)]
         return [*segments, Segment(self._forward_kinematics), Segment(self._update_body_velocities)]
 
     def _actions_to_targets(self) -> None:
@@ -245,23 +248,18 @@ class HumanoidWorlds:
     # step with position actuators; one with explicit torques). The PD torques and power of the
     # substeps inside a rollout come from the states it returns, as on MuJoCo Warp; the body poses
     # stay in the rollout, so Newton's FK follows the last one.
-    def _load_rollout(self) -> None:
-        c, s0 = self._c(), state_arrays(self.state_0)
+    def _load_rollout(self, c: MuJoCoCStepper) -> None:
+        s0 = state_arrays(self.state_0)
         self._pd_torques(self.state_0)
         c.load(s0.joint_q, s0.joint_qd, self.root_com, COORDS_PER_WORLD, DOFS_PER_WORLD)
         c.set_controls(self._targets, present(self.control.joint_f, "control.joint_f"), DOFS_PER_WORLD)
 
-    def _store_rollout(self) -> None:
-        c, s0, s1 = self._c(), state_arrays(self.state_0), state_arrays(self.state_1)
+    def _store_rollout(self, c: MuJoCoCStepper) -> None:
+        s0, s1 = state_arrays(self.state_0), state_arrays(self.state_1)
         for step in range(c.steps - 1):
             c.store(step, s1.joint_q, s1.joint_qd, self.root_com, COORDS_PER_WORLD, DOFS_PER_WORLD)
             self._pd_torques(self.state_1)
         c.store(c.steps - 1, s0.joint_q, s0.joint_qd, self.root_com, COORDS_PER_WORLD, DOFS_PER_WORLD)
-
-    def _c(self) -> MuJoCoCStepper:
-        if self.c_engine is None:
-            raise RuntimeError("these worlds step on MuJoCo Warp, not MuJoCo's C engine")
-        return self.c_engine
 
     def _update_body_velocities(self) -> None:
         wp.launch(

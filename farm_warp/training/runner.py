@@ -63,9 +63,8 @@ class Trainer:
         shapes = self.env.observation_shapes
         self.policy = ActorCritic(cfg.policy, shapes, sk.NUM_DOFS, moe=cfg.uses_moe).to(self.device)
         self.base_checkpoint_path: str | None = None
-        self.base_fingerprint: str | None = (
-            None  # the base's weights (FARM): evaluate checks a FARM file against its base
-        )
+        # The base's weights (FARM): evaluate checks a FARM file against its base.
+        self.base_fingerprint: str | None = None
         if cfg.stage == "farm" and resume is None:
             if start is None or start.mode != "fine_tune":
                 raise ValueError("a FARM run starts from a base policy: Start.fine_tune(base checkpoint)")

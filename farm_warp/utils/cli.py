@@ -105,6 +105,8 @@ def _early_problem(checkpoints, motions, files, device) -> str | None:
     for flag, path in (files or {}).items():
         if path is not None and not Path(path).exists():
             return f"{flag} {path}: no such file"
-    if device is not None and not (device in ("cpu", "cuda") or (device.startswith("cuda:") and device[5:].isdigit())):
-        return f"unknown device {device!r}: use 'cpu', 'cuda' or 'cuda:N'"
+    if device is not None:
+        from farm_warp.articulation.config import device_name_problem  # a plain dataclass module: no Warp
+
+        return device_name_problem(device)
     return None
