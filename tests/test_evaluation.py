@@ -285,7 +285,7 @@ def test_evaluate_cli_bad_input_names_it_and_overwrites_nothing(tiny_checkpoint,
     for flags, message in (
         (["--clips", "wlak"], "not in the motion library: ['wlak']"),
         (["--skip-clips", "wlak"], "--skip-clips: not in the motions: ['wlak']"),
-        (["--clips", "walk", "--skip-clips", "walk"], "leave no clip to evaluate"),
+        (["--clips", "walk", "--skip-clips", "walk"], "leave no clip"),
     ):
         assert eval_cli.main(["--checkpoint", str(tiny_checkpoint), "--out", str(out), "--quiet", *flags]) == 2
         assert message in capsys.readouterr().err

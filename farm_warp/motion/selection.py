@@ -68,5 +68,5 @@ def select_clips(
             raise ValueError(f"--skip-clips: not in the motions: {unknown}")
         names = [n for n in (names if names is not None else motions.names) if n not in dropped]
         if not names:
-            raise ValueError("--clips / --skip-clips leave no clip to evaluate")
+            raise ValueError("--clips / --skip-clips leave no clip")
     return (motions.select(names) if names is not None else motions), validation
