@@ -76,7 +76,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--device", help="cpu, cuda or cuda:N (default: cuda if present, else cpu)")
     add_physics_flag(p, "the checkpoint's; another engine than training's is a sim2sim check")
-    p.add_argument("--max-envs", type=positive_int, default=1024, help="clips evaluated in parallel (default 1024)")
+    p.add_argument(
+        "--max-envs",
+        type=positive_int,
+        help="clips evaluated in parallel, longest first (default: 1024 on a GPU, 16 on a CPU, where every "
+        "env-step costs and a chunk runs until its longest clip ends)",
+    )
     p.add_argument(
         "--plot-clips",
         nargs="*",
@@ -132,7 +137,7 @@ def run(args) -> int:
     from farm_warp import skeleton as sk
     from farm_warp.articulation.humanoid import resolve_device
     from farm_warp.evaluation import report
-    from farm_warp.evaluation.rollout import ClipEvaluator, ObservationMismatch
+    from farm_warp.evaluation.rollout import ClipEvaluator, ObservationMismatch, default_eval_envs
     from farm_warp.motion.selection import select_clips
     from farm_warp.motion.sources import load_motions
     from farm_warp.policy.files import check_pair, load_checkpoint, policy_from_checkpoint
@@ -187,7 +192,8 @@ def run(args) -> int:
         policies.append((cfg, policy_from_checkpoint(ckpt, device)))
     for label, ckpt, (cfg, policy) in zip(labels, ckpts, policies, strict=True):
         try:
-            with announce_build(f"{min(motions.num_clips, args.max_envs)} evaluation envs", device, enabled=progress):
+            envs = min(motions.num_clips, args.max_envs or default_eval_envs(device))
+            with announce_build(f"{envs} evaluation envs", device, enabled=progress):
                 evaluator = ClipEvaluator(motions, device, cfg.env, max_envs=args.max_envs)
             out = evaluator.run(policy, speed=args.speed, record=set(plot_clips), progress=progress)
         except ObservationMismatch as e:

@@ -74,6 +74,28 @@ def test_evaluation_numbers_are_the_metrics_of_what_was_simulated(embedded_libra
         assert r.vel_error == pytest.approx(1000 * float(metrics.velocity_error(full_sim, full_ref).mean()), rel=1e-4)
 
 
+def test_a_clips_result_does_not_depend_on_its_chunk(embedded_library):
+    """Clips are played in chunks of max_envs, longest first (a CPU pays for every env-step until
+    a chunk's longest clip ends); each clip's numbers are those of one chunk holding every clip,
+    to rounding (batched matrix products round by batch size), in the library's order."""
+    from farm_warp.evaluation.rollout import ClipEvaluator, default_eval_envs
+    from farm_warp.policy.actor_critic import ActorCritic
+
+    motions = embedded_library.select(["walk", "cartwheel", "run", "dance_a", "jump", "punch"])
+    assert len(set(np.round(motions.durations, 2))) > 3, "the test needs clips of unlike length"
+    cfg = make_config("base", "small", num_envs=2)
+    torch.manual_seed(0)
+    policy = ActorCritic(cfg.policy, {"self": (358,), "targets": (15, 433), "terrain": (256,)}, 69)
+    together = ClipEvaluator(motions, "cpu", cfg.env, max_envs=6).run(policy)
+    chunked = ClipEvaluator(motions, "cpu", cfg.env, max_envs=4).run(policy)
+    assert [r.name for r in chunked] == motions.names
+    for a, b in zip(chunked, together, strict=True):
+        assert (a.success, a.fell, a.frames, a.survived_frames) == (b.success, b.fell, b.frames, b.survived_frames)
+        assert (a.max_mpjpe_g, a.mpjpe_g, a.mpjpe_l) == pytest.approx((b.max_mpjpe_g, b.mpjpe_g, b.mpjpe_l), rel=1e-4)
+    assert not all(r.success for r in together), "an untrained policy should lose some clip"
+    assert default_eval_envs("cpu") < default_eval_envs("cuda:0")
+
+
 def test_diagnostic_late_starts_and_sampled_noise(embedded_library):
     """The evaluation's rollout (play_clips) started at frame s begins on the reference state of
     frame s and plays the frames left; seeded exploration noise changes the rollout and repeats
@@ -94,7 +116,8 @@ def test_diagnostic_late_starts_and_sampled_noise(embedded_library):
         return play_clips(env, policy, motions, [0, 1], 1.0, {"walk"}, starts, last, generator)
 
     full = evaluator.run(policy, record={"walk"})
-    assert [r.mpjpe_g for r in play([0, 0])] == [r.mpjpe_g for r in full]  # the evaluation's own rollout
+    # the evaluation's own rollout (which plays the longer clip in the first env: rounding apart)
+    assert [r.mpjpe_g for r in play([0, 0])] == pytest.approx([r.mpjpe_g for r in full], rel=1e-5)
     later = play([10, 20])
     assert [r.frames for r in later] == [full[0].frames - 10, full[1].frames - 20]
     start = later[0].trace

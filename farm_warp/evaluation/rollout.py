@@ -84,15 +84,31 @@ def evaluation_env_config(base: EnvConfig, num_envs: int, speed: float) -> EnvCo
     )
 
 
+# Clips played in parallel by default. A chunk steps every env until its longest clip ends, and
+# a CPU pays for every env-step: there, small chunks of clips of like length (longest first)
+# waste little (on the 255-clip corpus, 16 envs step 1.6x its frames; one chunk of 255, 11x).
+# A GPU pays for a step, not an env-step, so it plays everything at once.
+GPU_EVAL_ENVS = 1024
+CPU_EVAL_ENVS = 16
+
+
+def default_eval_envs(device: str) -> int:
+    return GPU_EVAL_ENVS if str(device).startswith("cuda") else CPU_EVAL_ENVS
+
+
 class ClipEvaluator:
     """Plays every clip of ``motions`` once from its first frame with deterministic actions.
 
     The env is built once (a few seconds on CPU) and reused by every :meth:`run`, so training
-    can evaluate every N iterations. ``max_envs`` clips run in parallel; more are chunked."""
+    can evaluate every N iterations. ``max_envs`` clips run in parallel (default: every clip on
+    a GPU, 16 on a CPU); more are chunked, longest clips first. A clip's result does not depend
+    on its chunk (tests/test_evaluation.py)."""
 
-    def __init__(self, motions: MotionLibrary, device: str, env_config: EnvConfig | None = None, max_envs: int = 1024):
+    def __init__(
+        self, motions: MotionLibrary, device: str, env_config: EnvConfig | None = None, max_envs: int | None = None
+    ):
         self.motions = motions
-        self.num_envs = min(motions.num_clips, max_envs)
+        self.num_envs = min(motions.num_clips, max_envs or default_eval_envs(device))
         self.env = TrackingEnv(evaluation_env_config(env_config or EnvConfig(), self.num_envs, 1.0), motions, device)
 
     def run(
@@ -110,19 +126,21 @@ class ClipEvaluator:
         was_training = policy.training if policy is not None else False
         if policy is not None:
             policy.eval()
-        results: list[ClipResult] = []
+        results: dict[int, ClipResult] = {}
         n = self.num_envs
+        longest_first = np.argsort(-frames, kind="stable").tolist()
         bar = progress_bar(total=n_clips, desc=f"evaluating at {speed:g}x", unit="clip", disable=not progress)
         try:
             for first in range(0, n_clips, n):
-                chunk = list(range(first, min(first + n, n_clips)))
-                results += play_clips(self.env, policy, self.motions, chunk, speed, record or set(), starts, frames)
+                chunk = longest_first[first : first + n]
+                played = play_clips(self.env, policy, self.motions, chunk, speed, record or set(), starts, frames)
+                results.update(zip(chunk, played, strict=True))
                 bar.update(len(chunk))
         finally:
             bar.close()
             if policy is not None:
                 policy.train(was_training)
-        return results
+        return [results[c] for c in range(n_clips)]
 
 
 def clip_frames(motions: MotionLibrary, dt: float, speed: float) -> np.ndarray:
@@ -154,7 +172,7 @@ def evaluate_clips(
     motions: MotionLibrary,
     device: str,
     speed: float = 1.0,
-    max_envs: int = 1024,
+    max_envs: int | None = None,
     record: set[str] | None = None,
     progress: bool = True,
     env_config: EnvConfig | None = None,
