@@ -101,8 +101,8 @@ class ClipEvaluator:
 
     The env is built once (a few seconds on CPU) and reused by every :meth:`run`, so training
     can evaluate every N iterations. ``max_envs`` clips run in parallel (default: every clip on
-    a GPU, 16 on a CPU); more are chunked, longest clips first. A clip's result does not depend
-    on its chunk (tests/test_evaluation.py)."""
+    a GPU, 16 on a CPU); more are chunked, longest clips first. A clip's result depends on its
+    chunk only by rounding (tests/test_evaluation.py)."""
 
     def __init__(
         self, motions: MotionLibrary, device: str, env_config: EnvConfig | None = None, max_envs: int | None = None
