@@ -116,8 +116,7 @@ def test_diagnostic_late_starts_and_sampled_noise(embedded_library):
         return play_clips(env, policy, motions, [0, 1], 1.0, {"walk"}, starts, last, generator)
 
     full = evaluator.run(policy, record={"walk"})
-    # the evaluation's own rollout (which plays the longer clip in the first env: rounding apart)
-    assert [r.mpjpe_g for r in play([0, 0])] == pytest.approx([r.mpjpe_g for r in full], rel=1e-5)
+    assert [r.mpjpe_g for r in play([0, 0])] == [r.mpjpe_g for r in full]  # the evaluation's own rollout
     later = play([10, 20])
     assert [r.frames for r in later] == [full[0].frames - 10, full[1].frames - 20]
     start = later[0].trace

@@ -102,7 +102,7 @@ class ClipEvaluator:
     The env is built once (a few seconds on CPU) and reused by every :meth:`run`, so training
     can evaluate every N iterations. ``max_envs`` clips run in parallel (default: every clip on
     a GPU, 16 on a CPU); more are chunked, longest clips first. A clip's result depends on its
-    chunk only by rounding (tests/test_evaluation.py)."""
+    chunk and env slot only by rounding (tests/test_evaluation.py)."""
 
     def __init__(
         self, motions: MotionLibrary, device: str, env_config: EnvConfig | None = None, max_envs: int | None = None
@@ -128,11 +128,12 @@ class ClipEvaluator:
             policy.eval()
         results: dict[int, ClipResult] = {}
         n = self.num_envs
-        longest_first = np.argsort(-frames, kind="stable").tolist()
+        # Clip i in env i when one chunk holds them all (the order matters only across chunks).
+        order = np.argsort(-frames, kind="stable").tolist() if n_clips > n else list(range(n_clips))
         bar = progress_bar(total=n_clips, desc=f"evaluating at {speed:g}x", unit="clip", disable=not progress)
         try:
             for first in range(0, n_clips, n):
-                chunk = longest_first[first : first + n]
+                chunk = order[first : first + n]
                 played = play_clips(self.env, policy, self.motions, chunk, speed, record or set(), starts, frames)
                 results.update(zip(chunk, played, strict=True))
                 bar.update(len(chunk))
