@@ -137,7 +137,7 @@ def run(args) -> int:
     from farm_warp import skeleton as sk
     from farm_warp.articulation.humanoid import resolve_device
     from farm_warp.evaluation import report
-    from farm_warp.evaluation.rollout import ClipEvaluator, ObservationMismatch, default_eval_envs
+    from farm_warp.evaluation.rollout import ClipEvaluator, ObservationMismatch, eval_envs
     from farm_warp.motion.selection import select_clips
     from farm_warp.motion.sources import load_motions
     from farm_warp.policy.files import check_pair, load_checkpoint, policy_from_checkpoint
@@ -192,7 +192,7 @@ def run(args) -> int:
         policies.append((cfg, policy_from_checkpoint(ckpt, device)))
     for label, ckpt, (cfg, policy) in zip(labels, ckpts, policies, strict=True):
         try:
-            envs = min(motions.num_clips, args.max_envs or default_eval_envs(device))
+            envs = eval_envs(motions.num_clips, device, args.max_envs)
             with announce_build(f"{envs} evaluation envs", device, enabled=progress):
                 evaluator = ClipEvaluator(motions, device, cfg.env, max_envs=args.max_envs)
             out = evaluator.run(policy, speed=args.speed, record=set(plot_clips), progress=progress)

@@ -77,8 +77,8 @@ def test_evaluation_numbers_are_the_metrics_of_what_was_simulated(embedded_libra
 def test_a_clips_result_does_not_depend_on_its_chunk(embedded_library):
     """Clips are played in chunks of max_envs, longest first (a CPU pays for every env-step until
     a chunk's longest clip ends); each clip's numbers are those of one chunk holding every clip,
-    to rounding (batched matrix products round by batch size), in the library's order."""
-    from farm_warp.evaluation.rollout import ClipEvaluator, default_eval_envs
+    to rounding (they depend on the env slot at about 1e-7), in the library's order."""
+    from farm_warp.evaluation.rollout import ClipEvaluator, eval_envs
     from farm_warp.policy.actor_critic import ActorCritic
 
     motions = embedded_library.select(["walk", "cartwheel", "run", "dance_a", "jump", "punch"])
@@ -93,7 +93,8 @@ def test_a_clips_result_does_not_depend_on_its_chunk(embedded_library):
         assert (a.success, a.fell, a.frames, a.survived_frames) == (b.success, b.fell, b.frames, b.survived_frames)
         assert (a.max_mpjpe_g, a.mpjpe_g, a.mpjpe_l) == pytest.approx((b.max_mpjpe_g, b.mpjpe_g, b.mpjpe_l), rel=1e-4)
     assert not all(r.success for r in together), "an untrained policy should lose some clip"
-    assert default_eval_envs("cpu") < default_eval_envs("cuda:0")
+    assert eval_envs(2000, "cpu") < eval_envs(2000, "cuda:0")
+    assert eval_envs(6, "cuda:0") == 6 and eval_envs(100, "cpu", max_envs=4) == 4
 
 
 def test_diagnostic_late_starts_and_sampled_noise(embedded_library):

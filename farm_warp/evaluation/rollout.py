@@ -92,15 +92,17 @@ GPU_EVAL_ENVS = 1024
 CPU_EVAL_ENVS = 16
 
 
-def default_eval_envs(device: str) -> int:
-    return GPU_EVAL_ENVS if str(device).startswith("cuda") else CPU_EVAL_ENVS
+def eval_envs(num_clips: int, device: str, max_envs: int | None = None) -> int:
+    """The envs an evaluation of ``num_clips`` clips builds: ``max_envs``, or the device's default."""
+    default = GPU_EVAL_ENVS if str(device).startswith("cuda") else CPU_EVAL_ENVS
+    return min(num_clips, max_envs or default)
 
 
 class ClipEvaluator:
     """Plays every clip of ``motions`` once from its first frame with deterministic actions.
 
     The env is built once (a few seconds on CPU) and reused by every :meth:`run`, so training
-    can evaluate every N iterations. ``max_envs`` clips run in parallel (default: every clip on
+    can evaluate every N iterations. ``max_envs`` clips run in parallel (default: up to 1024 on
     a GPU, 16 on a CPU); more are chunked, longest clips first. A clip's result depends on its
     chunk and env slot only by rounding (tests/test_evaluation.py)."""
 
@@ -108,7 +110,7 @@ class ClipEvaluator:
         self, motions: MotionLibrary, device: str, env_config: EnvConfig | None = None, max_envs: int | None = None
     ):
         self.motions = motions
-        self.num_envs = min(motions.num_clips, max_envs or default_eval_envs(device))
+        self.num_envs = eval_envs(motions.num_clips, device, max_envs)
         self.env = TrackingEnv(evaluation_env_config(env_config or EnvConfig(), self.num_envs, 1.0), motions, device)
 
     def run(
