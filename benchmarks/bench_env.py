@@ -4,8 +4,8 @@
     python benchmarks/bench_env.py --envs 256 --no-compile
 
 One JSON line per case:
-- ``case: step``: env-steps/s of ``TrackingEnv.step`` (PD + 4 physics substeps + every kernel,
-  one graph replay) with random actions.
+- ``case: step``: env-steps/s of ``TrackingEnv.step`` (PD, the physics substeps and every
+  kernel, replayed as captured graphs) with random actions.
 - ``case: obs_reward``: ms per call of the observation and reward kernels alone, and of the
   same computation in torch (``tests/torch_reference.py``) eager and ``torch.compile``d,
   with the ratios torch / warp.

@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import default_device, device_name, emit, timed  # noqa: E402
 
 from farm_warp.articulation import HumanoidWorlds, SimConfig, standing_height  # noqa: E402
-from farm_warp.articulation.config import PHYSICS  # noqa: E402
+from farm_warp.articulation.config import physics_names  # noqa: E402
 from farm_warp.articulation.humanoid import ASSET  # noqa: E402
 from farm_warp.utils.cli import Parser  # noqa: E402
 
@@ -50,7 +50,7 @@ def bench_raw(n: int, device: str, steps: int, cfg: SimConfig, reference: Humano
     mjm.opt.impratio = cfg.impratio
     mjm.geom_gap[:] = cfg.contact_gap
     if reference is not None:  # the same flags Newton compiled (e.g. its collision settings)
-        mjm.opt.disableflags = reference.solver.mj_model.opt.disableflags
+        mjm.opt.disableflags = reference.engine.solver.mj_model.opt.disableflags
     mjd = mujoco.MjData(mjm)
     mjd.qpos[2] = standing_height()
     mujoco.mj_forward(mjm, mjd)
@@ -80,7 +80,7 @@ def bench_raw_c(n: int, steps: int, worlds: HumanoidWorlds) -> float:
     import mujoco
     from mujoco import rollout
 
-    engine = worlds.c_engine
+    engine = worlds.engine.stepper
     m, k = engine.mj_model, worlds.config.substeps
     d = mujoco.MjData(m)
     d.qpos[2], d.qpos[3] = standing_height(), 1.0
@@ -145,7 +145,7 @@ def bench_contacts(n: int, device: str, steps: int, buffers: tuple[int, int], po
     env.reset(clips=torch.arange(n, device=env.torch_device) % lib.num_clips)
     actions = torch.zeros(n, 69, device=env.torch_device)
     sec = timed(lambda: env.step(actions), steps, device, warmup=2)
-    d = env.art.solver.mjw_data
+    d = env.art.engine.solver.mjw_data
     return {
         "bench": "sim_contacts",
         "device": device,
@@ -168,7 +168,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--physics",
         nargs="*",
-        choices=PHYSICS[1:],  # the engines themselves, not auto
+        choices=physics_names()[1:],  # the engines themselves, not auto
         help="engines (default: mujoco_warp on a GPU, both on a CPU)",
     )
     parser.add_argument("--threads", type=int, default=0, help="mujoco_c: threads (default 0: every core)")
@@ -209,7 +209,7 @@ def main(argv: list[str] | None = None) -> None:
             }
             c_worlds = HumanoidWorlds(1, "cpu", cfg) if physics == "mujoco_c" else None  # its model and threads
             if c_worlds is not None:
-                record["threads"] = c_worlds.c_engine.threads
+                record["threads"] = c_worlds.engine.stepper.threads
             if not args.no_raw:
                 if c_worlds is not None:
                     raw = bench_raw_c(n, steps, c_worlds)

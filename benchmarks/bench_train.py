@@ -10,7 +10,7 @@ PPO iterations
 passes during the rollout, and the update; the update's FLOPs (counted by torch from the
 matmul and attention shapes) and achieved TFLOP/s; peak GPU memory; the simulator's own
 throughput in the same run and the ratio training / simulator. The shares come from timing each part on its own (the
-env step is one graph replay, so its kernels are timed by launching them outside it).
+env step is replayed as captured graphs, so its kernels are timed by launching them outside it).
 
 ``--distributed --gpus 1 2 ...`` starts ``torchrun --nproc-per-node k`` for each k (fixed envs
 per GPU, base policy) and prints one line per k with the total env-steps/s and the scaling

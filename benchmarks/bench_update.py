@@ -49,11 +49,9 @@ def build(cfg: TrainConfig, device: torch.device, seed: int) -> tuple[ActorCriti
     """Policy, PPO and rollout storage as the Trainer builds them (random weights)."""
     torch.manual_seed(seed)
     shapes = cfg.env.observation_shapes()
-    policy = ActorCritic(cfg.policy, shapes, sk.NUM_DOFS, moe=cfg.uses_moe).to(device)
-    if cfg.freezes_base:
-        policy.freeze_base()
+    policy = ActorCritic(cfg.policy, shapes, sk.NUM_DOFS).to(device)
     generator = torch.Generator(device=device).manual_seed(seed)
-    ppo = PPO(policy, cfg.ppo, generator, cfg.router_loss_weight)
+    ppo = PPO(policy, cfg.ppo, generator)
     storage = RolloutStorage(cfg.ppo.horizon, cfg.env.num_envs, shapes, sk.NUM_DOFS, device)
     return policy, ppo, storage
 

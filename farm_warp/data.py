@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from farm_warp.motion.clip import MotionFileError
-from farm_warp.utils.cli import MOTION_SOURCES, Parser, add_physics_flag, positive_float, refused_early
+from farm_warp.motion.formats import formats_help, motion_sources
+from farm_warp.utils.cli import Parser, add_physics_flag, positive_float, refused_early
 
 
 def cmd_import(args) -> int:
@@ -187,9 +188,7 @@ def build_parser() -> argparse.ArgumentParser:
     common.add_argument("--quiet", action="store_true", help="no progress bars")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("import", parents=[common], help="motion files or folders -> one motion library file")
-    p.add_argument(
-        "paths", nargs="+", help="AMASS .npz, .bvh or DeepMimic .txt files, folders of them (recursive), or 'embedded'"
-    )
+    p.add_argument("paths", nargs="+", help=f"{formats_help()} files, folders of them (recursive), or 'embedded'")
     p.add_argument("--out", required=True, help="library file to write (.npz)")
     p.add_argument("--dataset", help="dataset label of every clip (default: each clip's folder name)")
     p.add_argument(
@@ -206,7 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
     plausible_flags(p)
     p.set_defaults(func=cmd_import)
     p = sub.add_parser("inspect", parents=[common], help="list the clips of a motion source")
-    p.add_argument("motions", help=MOTION_SOURCES)
+    p.add_argument("motions", help=motion_sources())
     p.add_argument(
         "--check",
         action="store_true",
@@ -223,7 +222,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_stats)
     p = sub.add_parser("play", parents=[common], help="render one reference clip to a GIF (headless)")
     p.add_argument("clip", help="clip name (see inspect)")
-    p.add_argument("--motions", default="embedded", help=f"{MOTION_SOURCES} (default: embedded)")
+    p.add_argument("--motions", default="embedded", help=f"{motion_sources()} (default: embedded)")
     p.add_argument("--out", help="animation to write, .gif or .mp4 (default: <clip>.gif)")
     p.add_argument("--speed", type=positive_float, default=1.0, help="playback speed (default 1.0)")
     p.set_defaults(func=cmd_play)

@@ -29,8 +29,9 @@ import sys
 from pathlib import Path
 
 from farm_warp.motion.clip import MotionFileError
+from farm_warp.motion.formats import motion_sources
 from farm_warp.policy.files import CheckpointError
-from farm_warp.utils.cli import MOTION_SOURCES, Parser, add_physics_flag, positive_float, positive_int, refused_early
+from farm_warp.utils.cli import Parser, add_physics_flag, positive_float, positive_int, refused_early
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -48,7 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--motions",
         nargs="+",
         metavar="SPEC",
-        help=f"datasets, one per argument: {MOTION_SOURCES} (default: embedded)",
+        help=f"datasets, one per argument: {motion_sources()} (default: embedded)",
     )
     p.add_argument(
         "--clips",

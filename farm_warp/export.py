@@ -73,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
             from farm_warp.policy.onnx_export import deployment_metadata, export_onnx
 
             policy = policy_from_checkpoint(ckpt, "cpu").float()
-            meta = deployment_metadata(checkpoint_config(ckpt), policy.obs_shapes, policy.is_moe)
+            meta = deployment_metadata(checkpoint_config(ckpt), policy.obs_shapes, type(policy.actor).outputs)
             written.append(export_onnx(policy, Path(args.onnx), meta))
     except (CheckpointError, ValueError, OSError) as e:
         print(f"error: {e}", file=sys.stderr)

@@ -28,19 +28,22 @@ import dataclasses
 import os
 import sys
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from farm_warp.motion.clip import MotionFileError
+from farm_warp.motion.formats import motion_sources
 from farm_warp.policy.config import MoEVariant
 from farm_warp.policy.files import CheckpointError
 from farm_warp.training.config import MINING_SPEED
 from farm_warp.training.presets import PRESETS
 from farm_warp.utils.cli import (
-    MOTION_SOURCES,
     Parser,
-    add_physics_flag,
     fraction,
     non_negative_int,
+    physics_flag_options,
     positive_float,
     positive_int,
     refused_early,
@@ -48,120 +51,192 @@ from farm_warp.utils.cli import (
 from farm_warp.utils.progress import announce_build
 
 VARIANTS = MoEVariant.__args__  # type: ignore[attr-defined]
-# Flags that choose a run's config. The parser leaves them None, so that a flag given can be told
-# from one left out: a run from a checkpoint refuses what its config would override. DEFAULTS
-# fills in the rest after parsing.
-CONFIG_FLAGS = ("stage", "preset", "variant", "terrain", "seed", "bf16", "speed", "physics")
-DEFAULTS = {"stage": "base", "seed": 0, "variant": "res_moe", "speed": MINING_SPEED, "bf16": False}
-# What --stage mine uses (argparse dests); it refuses any other flag.
-MINING_FLAGS = ("stage", "base_checkpoint", "motions", "clips", "split", "speed", "device", "physics", "out", "quiet")
+
+
+@dataclass(frozen=True)
+class Flag:
+    """One option of the command line and what a run does with it. Every option parses to None
+    when left out, so that one given can be told from one left out; ``default`` fills it in
+    after (and ``{default}`` in the help names it)."""
+
+    name: str
+    options: dict[str, Any]  # argparse's keyword arguments
+    default: Any = None
+    mining: bool = False  # --stage mine takes it (any other flag given is an error there)
+    # The checkpoint config's value of a flag that chooses the config: a run from a checkpoint
+    # refuses the flag given with another value, where it would not take effect.
+    from_config: Callable[[Any], Any] | None = None
+    init_applies: bool = False  # --init-from applies it anyway (a new run: new episodes)
+
+    @property
+    def dest(self) -> str:
+        return self.name[2:].replace("-", "_")
+
+
+# Every option of the command line, in --help's order: the parser, the defaults, the mining guard
+# and the refusals of a run from a checkpoint all read this table.
+FLAGS: tuple[Flag, ...] = (
+    Flag(
+        "--stage",
+        dict(choices=("base", "mine", "farm"), help="pipeline stage (default: {default})"),
+        default="base",
+        mining=True,
+        from_config=lambda c: c.stage,
+    ),
+    Flag("--motions", dict(nargs="+", metavar="SPEC", help=f"{motion_sources()} (default: embedded)"), mining=True),
+    Flag(
+        "--clips",
+        dict(
+            nargs="+",
+            metavar="CLIP",
+            help="train (or, --stage mine, mine) on these clips only: names, or a JSON list such as "
+            "mined_clips.json (--stage farm)",
+        ),
+        mining=True,
+    ),
+    Flag(
+        "--split",
+        dict(
+            metavar="FILE",
+            help="a train / validation split of the motions (e.g. benchmarks/splits/corpus_v1.json): train "
+            "(or mine) on its training clips; its validation clips are evaluated beside training",
+        ),
+        mining=True,
+    ),
+    Flag("--device", dict(help="cpu, cuda or cuda:N (default: cuda if present, else cpu)"), mining=True),
+    Flag(
+        "--physics",
+        physics_flag_options("auto; --resume and --init-from: the run's"),
+        mining=True,
+        from_config=lambda c: c.env.sim.physics,
+        init_applies=True,
+    ),
+    Flag(
+        "--preset",
+        dict(
+            choices=PRESETS,
+            help="recipe (training/presets.py): paper (FARM/ProtoMotions values), fast (minutes on one GPU), "
+            "wide (fast with a policy for hundreds of clips and start bins), small (fast at CPU scale) "
+            "(default: fast on cuda, small on cpu)",
+        ),
+        from_config=lambda c: c.preset,
+    ),
+    Flag("--num-envs", dict(type=positive_int, help="parallel envs (default: 16 small, 4096 fast, wide and paper)")),
+    Flag("--iterations", dict(type=positive_int, help="PPO iterations (default: the preset's)")),
+    Flag(
+        "--set",
+        dict(
+            action="append",
+            metavar="KEY=VALUE",
+            help="override any config field, e.g. --set ppo.actor_lr=3e-4 --set env.termination_distance=0.3 "
+            "(repeatable; names are checked)",
+        ),
+        default=[],
+    ),
+    Flag(
+        "--eval-every",
+        dict(
+            type=non_negative_int,
+            help="iterations between deterministic evaluations of every training clip (0: none; default: the preset's)",
+        ),
+    ),
+    Flag(
+        "--target-success",
+        dict(type=fraction, metavar="RATE", help="stop once the evaluation's success rate reaches RATE (e.g. 0.9)"),
+    ),
+    Flag(
+        "--time-limit",
+        dict(
+            type=positive_float,
+            metavar="MIN",
+            help="stop once the run has trained MIN minutes in all (counted across --resume)",
+        ),
+    ),
+    Flag(
+        "--stop-after",
+        dict(
+            type=positive_float,
+            metavar="MIN",
+            help="stop this invocation after MIN minutes, with a checkpoint (for machines lent by the hour)",
+        ),
+    ),
+    Flag("--out", dict(help="run directory (default: runs/<stage>-<time>)"), mining=True),
+    Flag(
+        "--keep-checkpoints",
+        dict(
+            action="store_const",
+            const=True,
+            help="keep a checkpoint every few iterations (default: only latest.pt and best.pt)",
+        ),
+        default=False,
+    ),
+    Flag("--resume", dict(metavar="CKPT", help="checkpoint file or run directory to continue exactly")),
+    Flag(
+        "--init-from",
+        dict(
+            metavar="CKPT",
+            help="start a new run from a checkpoint's policy (e.g. checkpoints/base_fast.pt) with fresh "
+            "optimisers and episodes, in its config; its iteration, env-step and minute counts go on",
+        ),
+    ),
+    Flag(
+        "--seed",
+        dict(
+            type=non_negative_int,
+            help="seeds the initial networks, the action noise, the episodes and the terrain (default: "
+            "{default}; --init-from: the checkpoint's unless given; --resume keeps the run's)",
+        ),
+        default=0,
+        from_config=lambda c: c.seed,
+        init_applies=True,
+    ),
+    Flag("--base-checkpoint", dict(metavar="CKPT", help="base policy for --stage mine and farm"), mining=True),
+    Flag(
+        "--variant",
+        dict(choices=VARIANTS, help="FARM variant / ablation (default: {default})"),
+        default="res_moe",
+        from_config=lambda c: c.policy.moe.variant,
+    ),
+    Flag(
+        "--speed",
+        dict(type=positive_float, help="playback speed for --stage mine (default: {default})"),
+        default=MINING_SPEED,
+        mining=True,
+    ),
+    Flag(
+        "--terrain",
+        dict(choices=("flat", "rough"), help="training ground (default: the preset's)"),
+        from_config=lambda c: c.env.terrain.kind,
+    ),
+    Flag(
+        "--bf16",
+        dict(action="store_const", const=True, help="bf16 autocast for the networks (CUDA)"),
+        default=False,
+        from_config=lambda c: c.ppo.bf16,
+        init_applies=True,
+    ),
+    Flag("--quiet", dict(action="store_const", const=True, help="no progress bars"), default=False, mining=True),
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = Parser(
         prog="python -m farm_warp.train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    p.add_argument("--stage", choices=("base", "mine", "farm"), help=f"pipeline stage (default: {DEFAULTS['stage']})")
-    p.add_argument(
-        "--motions",
-        nargs="+",
-        metavar="SPEC",
-        help=f"{MOTION_SOURCES} (default: embedded)",
-    )
-    p.add_argument(
-        "--clips",
-        nargs="+",
-        metavar="CLIP",
-        help="train (or, --stage mine, mine) on these clips only: names, or a JSON list such as "
-        "mined_clips.json (--stage farm)",
-    )
-    p.add_argument(
-        "--split",
-        metavar="FILE",
-        help="a train / validation split of the motions (e.g. benchmarks/splits/corpus_v1.json): train "
-        "(or mine) on its training clips; its validation clips are evaluated beside training",
-    )
-    p.add_argument("--device", help="cpu, cuda or cuda:N (default: cuda if present, else cpu)")
-    add_physics_flag(p, "auto; --resume and --init-from: the run's")
-    p.add_argument(
-        "--preset",
-        choices=PRESETS,
-        help="recipe (training/presets.py): paper (FARM/ProtoMotions values), fast (minutes on one GPU), "
-        "wide (fast with a policy for hundreds of clips and start bins), small (fast at CPU scale) "
-        "(default: fast on cuda, small on cpu)",
-    )
-    p.add_argument("--num-envs", type=positive_int, help="parallel envs (default: 16 small, 4096 fast, wide and paper)")
-    p.add_argument("--iterations", type=positive_int, help="PPO iterations (default: the preset's)")
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        dest="overrides",
-        help="override any config field, e.g. --set ppo.actor_lr=3e-4 --set env.termination_distance=0.3 "
-        "(repeatable; names are checked)",
-    )
-    p.add_argument(
-        "--eval-every",
-        type=non_negative_int,
-        help="iterations between deterministic evaluations of every training clip (0: none; default: the preset's)",
-    )
-    p.add_argument(
-        "--target-success",
-        type=fraction,
-        metavar="RATE",
-        help="stop once the evaluation's success rate reaches RATE (e.g. 0.9)",
-    )
-    p.add_argument(
-        "--time-limit",
-        type=positive_float,
-        metavar="MIN",
-        help="stop once the run has trained MIN minutes in all (counted across --resume)",
-    )
-    p.add_argument(
-        "--stop-after",
-        type=positive_float,
-        metavar="MIN",
-        help="stop this invocation after MIN minutes, with a checkpoint (for machines lent by the hour)",
-    )
-    p.add_argument("--out", help="run directory (default: runs/<stage>-<time>)")
-    p.add_argument(
-        "--keep-checkpoints",
-        action="store_true",
-        help="keep a checkpoint every few iterations (default: only latest.pt and best.pt)",
-    )
-    p.add_argument("--resume", metavar="CKPT", help="checkpoint file or run directory to continue exactly")
-    p.add_argument(
-        "--init-from",
-        metavar="CKPT",
-        help="start a new run from a checkpoint's policy (e.g. checkpoints/base_fast.pt) with fresh "
-        "optimisers and episodes, in its config; its iteration, env-step and minute counts go on",
-    )
-    p.add_argument(
-        "--seed",
-        type=non_negative_int,
-        help=f"seeds the initial networks, the action noise, the episodes and the terrain "
-        f"(default: {DEFAULTS['seed']}; --init-from: the checkpoint's unless given; --resume "
-        "keeps the run's)",
-    )
-    p.add_argument("--base-checkpoint", metavar="CKPT", help="base policy for --stage mine and farm")
-    p.add_argument("--variant", choices=VARIANTS, help=f"FARM variant / ablation (default: {DEFAULTS['variant']})")
-    p.add_argument(
-        "--speed", type=positive_float, help=f"playback speed for --stage mine (default: {DEFAULTS['speed']})"
-    )
-    p.add_argument("--terrain", choices=("flat", "rough"), help="training ground (default: the preset's)")
-    p.add_argument("--bf16", action="store_const", const=True, help="bf16 autocast for the networks (CUDA)")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    for flag in FLAGS:
+        options = dict(flag.options)
+        options["help"] = options["help"].replace("{default}", str(flag.default))
+        p.add_argument(flag.name, dest=flag.dest, default=None, **options)
     return p
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    """The command line, with ``given_flags``: the config flags it names (before the defaults)."""
+    """The command line, with ``given``: the flags it names (before the defaults fill the rest)."""
     args = build_parser().parse_args(argv)
-    args.given_flags = {name for name in CONFIG_FLAGS if getattr(args, name) is not None}
-    for name, value in DEFAULTS.items():
-        if getattr(args, name) is None:
-            setattr(args, name, value)
+    args.given = {flag.dest for flag in FLAGS if getattr(args, flag.dest) is not None}
+    for flag in FLAGS:
+        if getattr(args, flag.dest) is None:
+            setattr(args, flag.dest, flag.default)
     return args
 
 
@@ -207,7 +282,7 @@ def run(args, dist, device: str | None) -> int:
     progress = not args.quiet and dist.is_main
     if args.stage == "mine":
         return run_mining(args, dist, device, out, progress)
-    if "speed" in args.given_flags:  # training plays clips at env.speed_min..speed_max
+    if "speed" in args.given:  # training plays clips at env.speed_min..speed_max
         raise ValueError(
             "--speed is the playback speed of --stage mine; training speeds are set with "
             "--set env.speed_min=... --set env.speed_max=..."
@@ -292,7 +367,7 @@ def run_config(args, device: str, out: Path):
         cfg = checkpoint_config(source)
         refuse_ignored_config_flags(args, cfg, source.get("path", "checkpoint"), exact=resume is not None)
         if init is not None:  # a new run: its own noise and episodes, and the precision asked for
-            if "seed" in args.given_flags:
+            if "seed" in args.given:
                 set_seed(cfg, args.seed)
             if args.bf16:
                 cfg.ppo.bf16 = True
@@ -326,7 +401,7 @@ def run_config(args, device: str, out: Path):
             terrain=args.terrain,
         )
         if base_cfg is not None:  # the experts copy the base's transformer: its sizes, whatever the preset
-            cfg.policy = dataclasses.replace(base_cfg.policy, moe=cfg.policy.moe)
+            cfg.policy = dataclasses.replace(base_cfg.policy, kind=cfg.policy.kind, moe=cfg.policy.moe)
         specs = args.motions or (base or {}).get("motion_specs") or None
     if args.base_checkpoint and cfg.stage == "base":
         raise ValueError(
@@ -335,7 +410,7 @@ def run_config(args, device: str, out: Path):
         )
     if args.physics:  # --resume refused another engine above (refuse_ignored_config_flags)
         cfg.env.sim.physics = args.physics
-    apply_overrides(cfg, args.overrides)
+    apply_overrides(cfg, args.set)
     if args.eval_every is not None:
         cfg.evaluation.every = args.eval_every
     if args.target_success is not None:
@@ -372,21 +447,10 @@ def run_motions(args, specs, start, device: str, progress: bool):
 
 def refuse_training_flags_when_mining(args) -> None:
     """--stage mine plays the base checkpoint as it was trained: any other flag given (every
-    option of the parser outside MINING_FLAGS) is an error, not silently dropped."""
-    given = [
-        action.option_strings[0]
-        for action in build_parser()._actions
-        if action.option_strings
-        and action.dest not in MINING_FLAGS
-        and action.dest != "help"
-        and (
-            action.dest in args.given_flags
-            if action.dest in CONFIG_FLAGS
-            else getattr(args, action.dest) != action.default
-        )
-    ]
+    flag of FLAGS not marked ``mining``) is an error, not silently dropped."""
+    given = [flag.name for flag in FLAGS if flag.dest in args.given and not flag.mining]
     if given:
-        takes = ", ".join("--" + dest.replace("_", "-") for dest in MINING_FLAGS[1:])
+        takes = ", ".join(flag.name for flag in FLAGS if flag.mining and flag.name != "--stage")
         raise ValueError(
             f"--stage mine evaluates --base-checkpoint in its own config, one clip at a time: "
             f"{', '.join(given)} would not take effect (it takes {takes})"
@@ -394,35 +458,28 @@ def refuse_training_flags_when_mining(args) -> None:
 
 
 def refuse_ignored_config_flags(args, cfg, where: str, exact: bool) -> None:
-    """A run from a checkpoint takes its config from it: a flag that would choose another stage,
-    preset, variant or terrain (or, for --resume, another seed or precision) is an error, not
-    silently dropped."""
-    taken = {
-        "stage": cfg.stage,
-        "preset": cfg.preset,
-        "variant": cfg.policy.moe.variant,
-        "terrain": cfg.env.terrain.kind,
-        "seed": cfg.seed,
-        "bf16": cfg.ppo.bf16,
-        "physics": cfg.env.sim.physics,
-    }
-    applied = () if exact else ("seed", "bf16", "physics")  # --init-from starts new episodes: these still apply
-    for name, value in taken.items():
-        given = getattr(args, name)
-        if name not in args.given_flags or given == value or name in applied:
+    """A run from a checkpoint takes its config from it: a flag that would choose another value
+    of it (FLAGS' ``from_config``) is an error, not silently dropped; --init-from still applies
+    the flags marked ``init_applies``."""
+    for flag in FLAGS:
+        if flag.from_config is None or flag.dest not in args.given:
             continue
+        given, value = getattr(args, flag.dest), flag.from_config(cfg)
+        if given == value or (flag.init_applies and not exact):
+            continue
+        applied = ", ".join(f.name for f in FLAGS if f.init_applies)
         how = (
             "--resume continues it exactly in its own config"
             if exact
-            else "--init-from starts a new run in its config (--seed, --bf16 and --physics still apply)"
+            else f"--init-from starts a new run in its config ({applied} still apply)"
         )
-        flag = "--bf16" if name == "bf16" else f"--{name} {given}"
+        shown = flag.name if given is True else f"{flag.name} {given}"
         hint = (
             "FARM starts from a base with --stage farm --base-checkpoint"
-            if name == "stage"
+            if flag.dest == "stage"
             else "change one setting with --set KEY=VALUE"
         )
-        raise ValueError(f"{where}: {how}, whose {name} is {value}: {flag} would not take effect ({hint})")
+        raise ValueError(f"{where}: {how}, whose {flag.dest} is {value}: {shown} would not take effect ({hint})")
 
 
 def next_commands(

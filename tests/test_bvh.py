@@ -464,7 +464,7 @@ def test_retargeted_clips_are_cached_per_file(tmp_path, cache, cmu_bvh_dir, monk
     shift = moved.root_pos[:, 0] - first.root_pos[:, 0]
     np.testing.assert_allclose(shift, 0.1 * moved.meta["scale"], atol=0.005)
     # A damaged entry is rebuilt.
-    entry = entry_path(path, "bvh", sources.bvh_fingerprint())
+    entry = entry_path(path, "bvh", br.fingerprint())
     assert entry.is_file()
     entry.write_bytes(b"PK\x03\x04 not a zip")
     rebuilt = sources.load_motion_file(path)

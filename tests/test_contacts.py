@@ -19,7 +19,7 @@ def _run(env, actions, steps):
     """Steps with ``actions(step)``; returns the most contacts in one world, the most constraint rows
     in one world, and the overflow flags MuJoCo Warp raised (Newton clears them before every
     physics step, so they are read after each control step: its last substep's)."""
-    d = env.art.solver.mjw_data
+    d = env.art.engine.solver.mjw_data
     most_contacts = most_rows = flags = 0
     for s in range(steps):
         env.step(actions(s))

@@ -9,7 +9,7 @@ import torch_reference as ref
 
 from farm_warp import skeleton as sk
 from farm_warp.env import EnvConfig, TerrainConfig, TrackingEnv
-from farm_warp.env.config import REWARD_TERMS, Term
+from farm_warp.env.config import Term
 
 
 def _sim(env):
@@ -64,7 +64,8 @@ def test_reward_and_metrics_match_the_torch_reference(embedded_library, physics)
     cfg.reward.vel = Term(0.7, 2.0)  # off the defaults: the kernel's parameters come from the table
     cfg.reward.rot.scale = 3.0
     env = TrackingEnv(cfg, embedded_library, "cpu")
-    assert len(REWARD_TERMS) == env.info["reward_terms"].shape[1]
+    assert env.reward_terms == tuple(cfg.reward.terms()) == tuple(f.name for f in dataclasses.fields(cfg.reward))
+    assert len(env.reward_terms) == env.info["reward_terms"].shape[1]
     for s in range(8):
         env.step(_random_actions(5, 100 + s))
     reward, terminated, truncated, info = env.measure()
@@ -89,7 +90,53 @@ def test_reward_and_metrics_match_the_torch_reference(embedded_library, physics)
     torch.testing.assert_close(info["mpjpe_g"], g, atol=1e-6, rtol=1e-5)
     torch.testing.assert_close(info["mpjpe_l"], l, atol=1e-6, rtol=1e-5)
     torch.testing.assert_close(info["max_body_error"], worst, atol=1e-6, rtol=1e-5)
-    assert (info["reward_terms"][:, 5] < 0).any(), "the power penalty should be active after the first steps"
+    power = env.reward_terms.index("power")
+    assert (info["reward_terms"][:, power] < 0).any(), "the power penalty should be active after the first steps"
+
+
+def test_a_reward_term_of_another_form_is_one_table_entry_and_one_function(embedded_library):
+    """An action-rate penalty, -w |a_t - a_(t-1)|^2 (zero previous actions after a reset), added by
+    a subclass of the table and a Warp function registered here; the kernel, the term names and
+    the torch reference follow, and the step still replays as captured graphs."""
+    import warp as wp
+
+    from farm_warp.env.config import RewardConfig, _term
+    from farm_warp.kernels.rewards import MEASURES, TrackingState, reward_term
+
+    @reward_term("action_rate")
+    @wp.func
+    def action_rate(i: int, s: TrackingState) -> float:
+        e = float(0.0)
+        for j in range(s.actions.shape[1]):
+            d = s.actions[i, j] - s.previous_actions[i, j]
+            e += d * d
+        return e
+
+    @dataclasses.dataclass
+    class WithActionRate(RewardConfig):
+        action_rate: Term = _term(0.02)
+
+    try:
+        cfg = EnvConfig(num_envs=4, seed=5, reward=WithActionRate(), termination_distance=None)
+        env = TrackingEnv(cfg, embedded_library, "cpu")
+        assert env.reward_terms[-1] == "action_rate" and env.info["reward_terms"].shape[1] == len(env.reward_terms)
+        previous = torch.zeros(4, sk.NUM_DOFS)
+        for s in range(4):
+            actions = _random_actions(4, 300 + s)
+            _, reward, *_ = env.step(actions)
+            pos, quat, lin, ang = _sim(env)
+            now = {k: v[:, 0] for k, v in env.now.torch.items() if k != "time"}
+            r, terms, *_ = ref.reward(
+                pos, quat, lin, ang, now["pos"], now["quat"], now["lin_vel"], now["ang_vel"],
+                env.art.power, env.info["step"], cfg.reward,
+                errors={"action_rate": (actions - previous).pow(2).sum(-1)},
+            )  # fmt: skip
+            torch.testing.assert_close(env.info["reward_terms"], terms, atol=1e-5, rtol=1e-4)
+            torch.testing.assert_close(reward, r, atol=1e-5, rtol=1e-4)
+            assert (env.info["reward_terms"][:, -1] < 0).all()
+            previous = actions
+    finally:
+        del MEASURES["action_rate"]
 
 
 def test_the_reference_state_has_zero_error_and_maximal_reward(embedded_library):
@@ -101,10 +148,11 @@ def test_the_reference_state_has_zero_error_and_maximal_reward(embedded_library)
     terms = info["reward_terms"]
     cfg = env.config.reward
     for name in ("pos", "rot", "root_height"):
-        column = REWARD_TERMS.index(name)
-        torch.testing.assert_close(terms[:, column], torch.full((4,), cfg.shaped()[name].weight))
+        column = env.reward_terms.index(name)
+        torch.testing.assert_close(terms[:, column], torch.full((4,), cfg.terms()[name].weight))
     # velocities come from finite differences of positions vs of joint angles: equal to O(dt^2)
-    assert reward.min() > sum(t.weight for t in cfg.shaped().values()) - 0.005
+    shaped = [t.weight for t in cfg.terms().values() if t.scale is not None]
+    assert reward.min() > sum(shaped) - 0.005
     assert not terminated.any() and not truncated.any()
     # The target offsets of a tracked state are the clip's own displacements to frames f + k, in
     # the heading frame of the root at f; the time feature is k dt (these clips are long enough).

@@ -250,12 +250,13 @@ def test_evaluate_cli_writes_tables_plots_and_usd(tiny_checkpoint, tmp_path, cap
     assert 0 <= survived <= frames and (survived == frames) == success, (survived, frames, success)
     # the untrained policy fails every clip: the MPJPE over successful clips is null, the all-clip one is there
     total = summary["results"][name]["Total"]
-    if total["success_rate"] == 0:
-        assert total["mpjpe_g"] is None and total["mpjpe_g_all"] > 0
+    assert total["success_rate"] == 0, "the untrained checkpoint should fail every clip, the case checked here"
+    assert total["mpjpe_g"] is None and total["mpjpe_g_all"] > 0
     table = (out / "table.md").read_text()
     assert "MPJPE_g all" in table and "failed / fell" in table
     # same policy twice: no change anywhere
     rel = summary["comparison"]["relative"]["Total"]
+    assert {"mpjpe_g_all", "mpjpe_l_all"} <= set(rel), rel
     assert all(v == 0 or v is None for v in rel.values())
 
 
@@ -289,7 +290,7 @@ def test_evaluate_cli_bad_input_names_it_and_overwrites_nothing(tiny_checkpoint,
         eval_cli.main(["--checkpoint", str(tiny_checkpoint), "--motions", str(empty), "--out", str(out), "--quiet"])
         == 2
     )
-    assert "no .npz motion files" in capsys.readouterr().err
+    assert "contains no motion files (AMASS .npz" in capsys.readouterr().err
     junk = tmp_path / "junk.pt"
     junk.write_bytes(b"not a checkpoint")
     assert eval_cli.main(["--checkpoint", str(junk), "--out", str(out), "--quiet"]) == 2

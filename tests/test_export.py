@@ -1,5 +1,6 @@
 """Export: weights-only checkpoints, and the ONNX actor matching torch's deterministic actions."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -26,7 +27,8 @@ def _trained_looking(moe: bool) -> ActorCritic:
     """A policy whose normalisers and experts are not at their initial values (those would hide
     a normalisation left out, or experts that never run)."""
     torch.manual_seed(0)
-    policy = ActorCritic(PRESETS["small"]("base").policy, SHAPES, 69, moe=moe).eval()
+    cfg = PRESETS["small"]("base").policy
+    policy = ActorCritic(dataclasses.replace(cfg, kind="residual_moe") if moe else cfg, SHAPES, 69).eval()
     policy.update_normalizers(_obs(64, 1))
     if moe:
         with torch.no_grad():

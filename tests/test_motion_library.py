@@ -53,7 +53,7 @@ def test_loading_something_else_names_the_file(tmp_path):
     with pytest.raises(MotionFileError, match="no such file"):
         load_motions([str(tmp_path / "missing")])
     (tmp_path / "empty").mkdir()
-    with pytest.raises(MotionFileError, match="no .npz motion files"):
+    with pytest.raises(MotionFileError, match="contains no motion files"):
         load_motions([str(tmp_path / "empty")])
 
 

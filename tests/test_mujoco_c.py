@@ -39,7 +39,7 @@ def test_state_conversion_matches_mujoco_kinematics():
     n = 3
     worlds = HumanoidWorlds(n, "cpu", SimConfig(physics="mujoco_c", cpu_threads=1))
     worlds.reset(torch.arange(n), *_random_states(n, 1))
-    c = worlds.c_engine
+    c = worlds.engine.stepper
     s0 = worlds.state_0
     c.load(s0.joint_q, s0.joint_qd, worlds.root_com, COORDS_PER_WORLD, DOFS_PER_WORLD)
     m, d = c.mj_model, mujoco.MjData(c.mj_model)
@@ -148,11 +148,11 @@ def test_c_engine_is_refused_by_name_where_it_cannot_run():
         SimConfig(physics="bullet").validate()
     with pytest.raises(ValueError, match="cpu_threads"):
         SimConfig(cpu_threads=-1).validate()
-    with pytest.raises(ValueError, match="runs on the CPU only"):
+    with pytest.raises(ValueError, match="'mujoco_c' .* does not run on cuda; use 'mujoco_warp'"):
         resolve_physics("mujoco_c", on_cuda=True)
     assert resolve_physics("auto", on_cuda=True) == "mujoco_warp" and resolve_physics("auto", False) == "mujoco_c"
     if torch.cuda.is_available():
-        with pytest.raises(ValueError, match="runs on the CPU only"):
+        with pytest.raises(ValueError, match="does not run on cuda"):
             HumanoidWorlds(1, "cuda", SimConfig(physics="mujoco_c"))
 
 

@@ -1,12 +1,15 @@
 """FC tracker and FARM's residual MoE: equivalence at init, DEA, SAR labels, freezing, strict loading."""
 
 import copy
+import dataclasses
+import math
 
 import pytest
 import torch
 
 from farm_warp.policy import ActorCritic, BaseWeightsError, dea_assignment, speed_labels
-from farm_warp.policy.moe import top1_assignment, top2_assignment
+from farm_warp.policy.files import load_base_weights
+from farm_warp.policy.moe import router_loss, top1_assignment, top2_assignment
 from farm_warp.ppo import PPO, PPOConfig, RolloutStorage
 from farm_warp.training.presets import PRESETS
 
@@ -18,20 +21,23 @@ def _obs(n, seed=0):
     return {k: torch.randn(n, *v, generator=g) for k, v in SHAPES.items()}
 
 
-def _pair(preset="small", variant="res_moe"):
-    torch.manual_seed(0)
+def _moe_config(preset="small", variant="res_moe"):
     cfg = PRESETS[preset]("base").policy
-    cfg.moe.variant = variant
-    base = ActorCritic(cfg, SHAPES, 69)
-    moe = ActorCritic(cfg, SHAPES, 69, moe=True)
-    moe.load_base(base.state_dict())
+    return dataclasses.replace(cfg, kind="residual_moe", moe=dataclasses.replace(cfg.moe, variant=variant))
+
+
+def _pair(preset="small", variant="res_moe"):
+    """A base tracker and the residual MoE fine-tuned from it (its base frozen where the variant says)."""
+    torch.manual_seed(0)
+    base = ActorCritic(PRESETS[preset]("base").policy, SHAPES, 69)
+    moe = ActorCritic(_moe_config(preset, variant), SHAPES, 69)
+    load_base_weights(moe, base.state_dict())
     return base, moe
 
 
 @pytest.mark.parametrize("preset", ["small", "paper"])
 def test_zero_initialised_moe_returns_exactly_the_base_output(preset):
     base, moe = _pair(preset)
-    moe.freeze_base()
     obs = _obs(64)
     a_base, lp_base, v_base, _ = base.act(obs, deterministic=True)
     a_moe, lp_moe, v_moe, aux = moe.act(obs, deterministic=True)
@@ -63,7 +69,6 @@ def test_gather_and_dense_experts_agree_in_actions_and_gradients(variant):
     gradients of every trained parameter, with trained (non-zero) expert projections and a
     router that sends rows to every expert count."""
     _, moe = _pair(variant=variant)
-    moe.freeze_base()
     torch.manual_seed(1)
     for expert in moe.actor.experts:
         torch.nn.init.normal_(expert.proj.weight, std=0.05)
@@ -130,7 +135,6 @@ def _random_storage(policy, n=16, horizon=4, seed=0):
 
 def test_frozen_parameters_get_no_gradient_and_do_not_change():
     _, moe = _pair()
-    moe.freeze_base()
     base = moe.actor.base
     frozen = {
         k: v.clone()
@@ -140,9 +144,7 @@ def test_frozen_parameters_get_no_gradient_and_do_not_change():
     learn = {k: v.clone() for k, v in moe.actor.router.state_dict().items()}
     head = {k: v.clone() for k, v in base.head.state_dict().items()}
     proj = moe.actor.experts[0].proj.weight.clone()
-    ppo = PPO(
-        moe, PPOConfig(epochs=2, minibatches=2, actor_lr=1e-3), torch.Generator().manual_seed(0), lambda_speed=1.0
-    )
+    ppo = PPO(moe, PPOConfig(epochs=2, minibatches=2, actor_lr=1e-3), torch.Generator().manual_seed(0))
     stats = ppo.update(_random_storage(moe), torch.zeros(16))
     after = dict(
         list(base.tokenizer.state_dict().items()) + [(f"t.{k}", v) for k, v in base.transformer.state_dict().items()]
@@ -154,7 +156,7 @@ def test_frozen_parameters_get_no_gradient_and_do_not_change():
     assert any(not torch.equal(v, moe.actor.router.state_dict()[k]) for k, v in learn.items())
     assert any(not torch.equal(v, base.head.state_dict()[k]) for k, v in head.items())
     assert not torch.equal(proj, moe.actor.experts[0].proj.weight)
-    assert stats.router_loss > 0
+    assert stats["router_loss"] > 0
 
 
 def test_an_update_that_goes_non_finite_raises():
@@ -171,10 +173,7 @@ def test_an_update_that_goes_non_finite_raises():
 
 def test_after_farm_updates_the_experts_change_the_actions_they_run_on():
     _, moe = _pair()
-    moe.freeze_base()
-    ppo = PPO(
-        moe, PPOConfig(epochs=2, minibatches=2, actor_lr=1e-3), torch.Generator().manual_seed(0), lambda_speed=1.0
-    )
+    ppo = PPO(moe, PPOConfig(epochs=2, minibatches=2, actor_lr=1e-3), torch.Generator().manual_seed(0))
     for seed in range(3):
         ppo.update(_random_storage(moe, seed=seed), torch.zeros(16))
     obs = _obs(64, seed=7)
@@ -210,7 +209,6 @@ def test_the_speed_aware_router_learns_the_speed_tertiles():
     """On a synthetic batch whose targets carry the reference speed, PPO updates with FARM's
     router loss make the router name each sample's speed tertile well above chance (1/3)."""
     _, moe = _pair()
-    moe.freeze_base()
     g = torch.Generator().manual_seed(0)
     direction = torch.randn(433, generator=g)
 
@@ -232,44 +230,71 @@ def test_the_speed_aware_router_learns_the_speed_tertiles():
             )
         return s
 
-    ppo = PPO(
-        moe, PPOConfig(epochs=2, minibatches=2, actor_lr=1e-3), torch.Generator().manual_seed(0), lambda_speed=1.0
-    )
+    ppo = PPO(moe, PPOConfig(epochs=2, minibatches=2, actor_lr=1e-3), torch.Generator().manual_seed(0))
     for seed in range(40):
         stats = ppo.update(storage(seed), torch.zeros(64))
     obs, speed = batch(600, 99999)
     _, _, _, aux = moe.act(obs, deterministic=True)
     accuracy = (aux["router_logits"].argmax(-1) == speed_labels(speed, 3)).float().mean()
     assert accuracy > 0.6, f"router accuracy {float(accuracy):.2f} on held-out samples (chance 0.33)"
-    assert stats.router_accuracy > 0.6
+    assert stats["router_accuracy"] > 0.6
 
 
 def test_full_moe_trains_the_base_too():
     _, moe = _pair(variant="full_moe")
     before = moe.actor.base.transformer.layers[0].qkv.weight.clone()
-    ppo = PPO(moe, PPOConfig(epochs=1, minibatches=1, actor_lr=1e-3), torch.Generator().manual_seed(0), 1.0)
+    ppo = PPO(moe, PPOConfig(epochs=1, minibatches=1, actor_lr=1e-3), torch.Generator().manual_seed(0))
     ppo.update(_random_storage(moe), torch.zeros(16))
     assert not torch.equal(before, moe.actor.base.transformer.layers[0].qkv.weight)
 
 
 def test_strict_loading_names_what_does_not_match():
     small = ActorCritic(PRESETS["small"]("base").policy, SHAPES, 69)
-    paper_moe = ActorCritic(PRESETS["paper"]("base").policy, SHAPES, 69, moe=True)
+    paper_moe = ActorCritic(_moe_config("paper"), SHAPES, 69)
     with pytest.raises(BaseWeightsError, match="shape mismatches"):
-        paper_moe.load_base(small.state_dict())
-    small_moe = ActorCritic(PRESETS["small"]("base").policy, SHAPES, 69, moe=True)
+        load_base_weights(paper_moe, small.state_dict())
+    small_moe = ActorCritic(_moe_config("small"), SHAPES, 69)
     state = small.state_dict()
     missing = dict(state)
     del missing["actor.head.0.weight"]
     with pytest.raises(BaseWeightsError, match=r"missing keys \['actor.base.head.0.weight'\]"):
-        small_moe.load_base(missing)
+        load_base_weights(small_moe, missing)
     extra = {**state, "actor.extra.weight": torch.zeros(3)}
     with pytest.raises(BaseWeightsError, match="unexpected keys"):
-        small_moe.load_base(extra)
+        load_base_weights(small_moe, extra)
     # a MoE checkpoint is not a base checkpoint
     with pytest.raises(BaseWeightsError, match="unexpected keys"):
-        small_moe.load_base(small_moe.state_dict())
-    small_moe.load_base(state)  # the right one loads
+        load_base_weights(small_moe, small_moe.state_dict())
+    load_base_weights(small_moe, state)  # the right one loads
+    # a tracker fine-tuned from a tracker (FARM's fa_only) takes the whole policy
+    twin = ActorCritic(PRESETS["small"]("base").policy, SHAPES, 69)
+    load_base_weights(twin, state)
+    assert all(torch.equal(v, state[k]) for k, v in twin.state_dict().items())
+
+
+def test_router_cross_entropy_by_hand():
+    logits = torch.tensor([[2.0, 0.0, 0.0], [0.0, 1.0, 3.0]])
+    labels = torch.tensor([0, 1])
+    p0 = math.exp(2) / (math.exp(2) + 2)
+    p1 = math.exp(1) / (1 + math.exp(1) + math.exp(3))
+    assert math.isclose(float(router_loss(logits, labels)), -(math.log(p0) + math.log(p1)) / 2, rel_tol=1e-6)
+
+
+def test_the_moe_s_auxiliary_loss_is_the_weighted_router_loss_and_none_without_sar():
+    _, moe = _pair()
+    obs = moe.normalize(_obs(30, seed=4))
+    _, aux = moe.actor(obs)
+    speed = torch.rand(30) * 3
+    loss, stats = moe.actor.auxiliary_loss(aux, speed)
+    expected = router_loss(aux["router_logits"], speed_labels(speed, 3))
+    torch.testing.assert_close(loss, moe.cfg.moe.lambda_speed * expected)
+    torch.testing.assert_close(stats[0], expected.detach())
+    _, no_sar = _pair(variant="no_sar")
+    loss, _ = no_sar.actor.auxiliary_loss(no_sar.actor(obs)[1], speed)
+    assert float(loss.detach()) == 0.0
+    base, _ = _pair()
+    loss, stats = base.actor.auxiliary_loss(base.actor(obs)[1], speed)
+    assert float(loss) == 0.0 and stats.numel() == 0 and base.actor.routes == 0
 
 
 @pytest.mark.slow
@@ -278,9 +303,8 @@ def test_compiled_minibatch_loss_matches_eager():
     base and the residual MoE, the losses, statistics and every gradient match eager to 1e-5.
     In float64, so that a difference means a different computation, not another summation order."""
     _, moe = _pair()
-    moe.freeze_base()
     base = ActorCritic(PRESETS["small"]("base").policy, SHAPES, 69)
-    for policy, lambda_speed in ((base, 0.0), (moe, 1.0)):
+    for policy in (base, moe):
         storage = _random_storage(policy, n=32)
         batch, _ = PPO(policy, PPOConfig(minibatches=2), torch.Generator()).prepare(storage, torch.zeros(32))
         obs, *rest = PPO.minibatch(batch, torch.arange(16))
@@ -289,7 +313,7 @@ def test_compiled_minibatch_loss_matches_eager():
         for compiled in (False, True):
             twin = copy.deepcopy(policy).double()
             cfg = PPOConfig(minibatches=2, bounds_loss_coef=10.0, compile=compiled)
-            loss, stats = PPO(twin, cfg, torch.Generator(), lambda_speed=lambda_speed)._loss(*inputs)
+            loss, stats = PPO(twin, cfg, torch.Generator())._loss(*inputs)
             loss.backward()
             grads = [p.grad for p in twin.parameters() if p.requires_grad]
             assert all(g is not None for g in grads)

@@ -51,14 +51,6 @@ def test_clipped_value_loss_by_hand():
     assert math.isclose(float(losses.value_loss(v, old, ret, 0.2)), 0.5 * (1.69 + 0.0) / 2, rel_tol=1e-6)
 
 
-def test_router_cross_entropy_by_hand():
-    logits = torch.tensor([[2.0, 0.0, 0.0], [0.0, 1.0, 3.0]])
-    labels = torch.tensor([0, 1])
-    p0 = math.exp(2) / (math.exp(2) + 2)
-    p1 = math.exp(1) / (1 + math.exp(1) + math.exp(3))
-    assert math.isclose(float(losses.router_loss(logits, labels)), -(math.log(p0) + math.log(p1)) / 2, rel_tol=1e-6)
-
-
 def test_advantage_normalisation():
     a = losses.normalize_advantages(torch.tensor([1.0, 2.0, 3.0, 4.0]))
     assert abs(float(a.mean())) < 1e-6 and math.isclose(float(a.std()), 1.0, rel_tol=1e-5)

@@ -1,6 +1,7 @@
 """Each preset's values, pinned to the presets table of the README (so the two cannot drift), and
 what each preset must be: complete at construction, the stage's rules applied."""
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -90,5 +91,8 @@ def test_a_preset_is_complete_when_built(name):
         1.0,
         1.5,
     )
-    assert base.policy == farm.policy == PRESETS[name]("base").policy  # the FARM stage keeps its base's policy sizes
+    # the FARM stage keeps its base's policy sizes; its policy is the residual MoE on the base tracker
+    assert base.policy == dataclasses.replace(farm.policy, kind="tracker") == PRESETS[name]("base").policy
+    assert (base.policy.kind, farm.policy.kind) == ("tracker", "residual_moe")
+    assert make_config("farm", name, variant="fa_only").policy.kind == "tracker"  # fine-tunes the base itself
     assert farm.ppo.actor_lr < base.ppo.actor_lr

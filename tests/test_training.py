@@ -211,16 +211,20 @@ def test_checkpoints_are_safe_to_load_and_bad_ones_are_named(embedded_library, t
 
 
 def test_configs_from_before_the_reward_table_load_with_the_same_reward():
-    """base_fast.pt was written with flat w_<term> / k_<term> keys; it reads as today's table."""
+    """base_fast.pt was written with flat w_<term> / k_<term> keys and power_coef / power_free_steps;
+    it reads as today's table, each term a Term (power a penalty without a scale)."""
     ckpt = load_checkpoint(Path(__file__).parents[1] / "checkpoints" / "base_fast.pt")
     assert "w_pos" in ckpt["config"]["env"]["reward"]
     reward = checkpoint_config(ckpt).env.reward
     assert reward == RewardConfig()  # the defaults have not moved since
-    flat = {"w_pos": 0.7, "k_pos": 50.0, "power_coef": 2e-5}
+    flat = {"w_pos": 0.7, "k_pos": 50.0, "power_coef": 2e-5, "power_free_steps": 3}
     assert upgrade_config({"env": {"reward": flat}})["env"]["reward"] == {
         "pos": {"weight": 0.7, "scale": 50.0},
-        "power_coef": 2e-5,
+        "power": {"weight": 2e-5, "scale": None, "free_steps": 3},
     }
+    # the table with power beside it (written between the two)
+    between = {"pos": {"weight": 0.7, "scale": 50.0}, "power_coef": 2e-5, "power_free_steps": 5}
+    assert upgrade_config({"env": {"reward": between}})["env"]["reward"]["power"] == Term(2e-5, None, 5).__dict__
     cfg = checkpoint_config(ckpt)
     apply_overrides(cfg, ["env.reward.vel.weight=0.25"])
     assert cfg.env.reward.vel == Term(0.25, 0.5)
@@ -296,7 +300,8 @@ def test_mine_then_farm_from_the_cli(embedded_library, tmp_path, capsys):
         == 0
     )
     ckpt = load_checkpoint(farm_dir)
-    assert ckpt["is_moe"] and [m["name"] for m in ckpt["motion_manifest"]] == report["clips"]
+    assert ckpt["config"]["policy"]["kind"] == "residual_moe" and "is_moe" not in ckpt
+    assert [m["name"] for m in ckpt["motion_manifest"]] == report["clips"]
     assert ckpt["config"]["env"]["speed_min"] == 1.0 and ckpt["config"]["env"]["speed_max"] == 1.5
     assert ckpt["config"]["ppo"]["actor_lr"] == pytest.approx(5 * 1e-5)
     # FARM continues its base: the base's preset and its policy sizes (the experts copy its transformer)
@@ -409,7 +414,7 @@ def test_compiling_the_gathered_moe_is_refused():
     cfg.ppo.compile = True
     cfg.validate()  # the dense experts (the default) have static shapes
     cfg.policy.moe.execution = "gather"
-    with pytest.raises(ValueError, match="ppo.compile needs policy.moe.execution=dense"):
+    with pytest.raises(ValueError, match="ppo.compile needs .* use policy.moe.execution=dense"):
         cfg.validate()
 
 

@@ -79,19 +79,27 @@ def reward(
     power,
     episode_step,
     cfg,
+    errors=None,
 ):
-    """Sim and reference (N, 24, ...) -> reward (N,), terms (N, 6), mpjpe_g, mpjpe_l, max error."""
+    """Sim and reference (N, 24, ...) -> reward (N,), terms (N, T), mpjpe_g, mpjpe_l, max error.
+    ``errors``: the measures of terms beyond the built-in ones, by name, (N,) each."""
     d = body_pos - ref_pos
-    errors = {  # the kernel's errors, by the reward table's names
+    measured = {  # the kernels' measures, by the reward table's names
         "pos": d.pow(2).sum(-1).mean(-1),
         "rot": rot.angle_between(body_quat, ref_quat).pow(2).mean(-1),
         "vel": (body_lin_vel - ref_lin_vel).pow(2).sum(-1).mean(-1),
         "ang_vel": (body_ang_vel - ref_ang_vel).pow(2).sum(-1).mean(-1),
         "root_height": (body_pos[:, 0, 2] - ref_pos[:, 0, 2]).pow(2),
+        "power": power,
+        **(errors or {}),
     }
-    shaped = [t.weight * torch.exp(-t.scale * errors[name]) for name, t in cfg.shaped().items()]
-    power_term = torch.where(episode_step > cfg.power_free_steps, -cfg.power_coef * power, torch.zeros_like(power))
-    terms = torch.stack([*shaped, power_term], dim=1)
+    columns = []
+    for name, t in cfg.terms().items():
+        e = measured[name]
+        r = t.weight * torch.exp(-t.scale * e) if t.scale is not None else -t.weight * e
+        counts = (episode_step > t.free_steps) | (t.free_steps == 0)
+        columns.append(torch.where(counts, r, torch.zeros_like(r)))
+    terms = torch.stack(columns, dim=1)
     dist = d.norm(dim=-1)
     local = (body_pos - body_pos[:, :1]) - (ref_pos - ref_pos[:, :1])
     return terms.sum(1), terms, dist.mean(-1), local.norm(dim=-1).mean(-1), dist.amax(-1)

@@ -1,13 +1,50 @@
-"""Simulation settings of the humanoid worlds."""
+"""Simulation settings of the humanoid worlds, and the registry of the engines that step them
+(a plain module: the command lines list the engines before Warp loads; the engines' interface is
+articulation/engine.py)."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal, get_args
+from typing import Literal
 
-Physics = Literal["auto", "mujoco_warp", "mujoco_c"]
-PHYSICS: tuple[str, ...] = get_args(Physics)
+
+@dataclass(frozen=True)
+class EngineEntry:
+    name: str
+    target: str | type  # "module:Class" (imported on first use) or the PhysicsEngine subclass
+    help: str  # for --physics: what it is and where it runs
+    devices: tuple[str, ...] = ("cpu", "cuda")  # device kinds it runs on
+
+
+ENGINES: dict[str, EngineEntry] = {}
+
+
+def register_engine(name: str, target: str | type, help: str, devices: tuple[str, ...] = ("cpu", "cuda")) -> None:
+    """Make ``name`` a value of ``SimConfig.physics`` and of every ``--physics`` flag."""
+    if name == "auto" or not name.isidentifier():
+        raise ValueError(f"engine name {name!r} must be an identifier other than 'auto'")
+    ENGINES[name] = EngineEntry(name, target, help, tuple(devices))
+
+
+register_engine(
+    "mujoco_warp",
+    "farm_warp.articulation.mujoco_warp:MuJoCoWarpEngine",
+    "MuJoCo Warp, in Warp kernels on cuda or cpu",
+)
+register_engine(
+    "mujoco_c",
+    "farm_warp.articulation.mujoco_c:MuJoCoCEngine",
+    "MuJoCo's C engine, cpu only: many worlds across threads, several times faster there",
+    devices=("cpu",),
+)
+
+AUTO_ENGINES = {"cuda": "mujoco_warp", "cpu": "mujoco_c"}  # what physics "auto" runs on each device
+
+
+def physics_names() -> tuple[str, ...]:
+    """The values of ``SimConfig.physics``: auto and every registered engine."""
+    return ("auto", *ENGINES)
 
 
 def device_name_problem(device: object) -> str | None:
@@ -19,15 +56,22 @@ def device_name_problem(device: object) -> str | None:
 
 
 def resolve_physics(physics: str, on_cuda: bool) -> str:
-    """The engine ``physics`` names on this device. ``auto``: MuJoCo Warp on a GPU, MuJoCo's C
-    engine on a CPU (the same trajectories to under 1e-6 m per control step, and the env step
-    5-7x faster there; docs/results.md, "Sim2sim"). The C engine on a GPU is refused by name."""
-    if physics not in PHYSICS:
-        raise ValueError(f"SimConfig.physics must be one of {', '.join(PHYSICS)}, got {physics!r}")
+    """The engine ``physics`` names on this device. ``auto``: AUTO_ENGINES' choice, the faster
+    engine on each (docs/benchmarks.md; on a CPU the two give the same trajectories to under 1e-6 m
+    per control step, docs/results.md, "Sim2sim"). An engine that cannot run on the device is
+    refused by name."""
+    names = physics_names()
+    if physics not in names:
+        raise ValueError(f"SimConfig.physics must be one of {', '.join(names)}, got {physics!r}")
+    kind = "cuda" if on_cuda else "cpu"
     if physics == "auto":
-        return "mujoco_warp" if on_cuda else "mujoco_c"
-    if physics == "mujoco_c" and on_cuda:
-        raise ValueError("SimConfig.physics 'mujoco_c' (MuJoCo's C engine) runs on the CPU only; use 'mujoco_warp'")
+        return AUTO_ENGINES[kind]
+    entry = ENGINES[physics]
+    if kind not in entry.devices:
+        others = [n for n, e in ENGINES.items() if kind in e.devices]
+        raise ValueError(
+            f"SimConfig.physics {physics!r} ({entry.help}) does not run on {kind}; use {' or '.join(map(repr, others))}"
+        )
     return physics
 
 
@@ -35,13 +79,12 @@ def resolve_physics(physics: str, on_cuda: bool) -> str:
 class SimConfig:
     """Physics and PD settings. Defaults: 30 Hz control, 120 Hz physics, MuJoCo Warp."""
 
-    # The engine that steps the worlds: MuJoCo Warp (Warp kernels, cuda or cpu), MuJoCo's C engine
-    # (cpu only: Newton's converted model, many worlds across threads, articulation/mujoco_c.py),
-    # or auto: MuJoCo Warp on cuda, the C engine on cpu.
-    physics: Physics = "auto"
+    # The engine that steps the worlds, by its registered name (articulation/engine.py): mujoco_warp,
+    # mujoco_c, or auto (AUTO_ENGINES: the faster one on each device).
+    physics: str = "auto"
     cpu_threads: int = 0  # mujoco_c: threads that step the worlds (0: every core this process may use)
     control_hz: float = 30.0
-    substeps: int = 4  # physics steps per control step (120 Hz); must be even (state double-buffering)
+    substeps: int = 4  # physics steps per control step (4: 120 Hz); must be even (state double-buffering)
     pd_mode: Literal["implicit", "explicit"] = "implicit"  # see farm_warp/kernels/pd.py
     gain_scale: float = 1.0  # multiplies every kp and kd (0 = limp)
     action_scale: float = math.pi  # q* = action_offset + action_scale * a

@@ -1,8 +1,8 @@
-"""N SMPL humanoid worlds in Newton, stepped by MuJoCo Warp or MuJoCo's C engine, as torch views.
+"""N SMPL humanoid worlds in Newton, stepped by a registered physics engine, as torch views.
 
     worlds = HumanoidWorlds(num_worlds=16, device="cpu")
     worlds.actions.uniform_(-0.1, 0.1)   # (N, 69) in [-1, 1]
-    worlds.step()                         # one 30 Hz control step = 4 physics substeps
+    worlds.step()                         # one control step: PD targets, then the physics substeps
     worlds.body_pos                       # (N, 24, 3) torch view of Newton's state
 
 All state tensors share memory with the Warp arrays that the solver writes: nothing
@@ -12,7 +12,6 @@ applies forward kinematics to it).
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, NamedTuple
@@ -23,15 +22,14 @@ import warp as wp
 
 from farm_warp import skeleton as sk
 from farm_warp.articulation.config import SimConfig, device_name_problem, resolve_physics
+from farm_warp.articulation.engine import EngineContext, engine_class
+from farm_warp.articulation.step_graph import Segment, StepGraph
 from farm_warp.assets import asset_dir
 from farm_warp.kernels import pd as pd_kernels
 from farm_warp.kernels import state as state_kernels
 
-if TYPE_CHECKING:  # imported where they are used: Newton and MuJoCo load only there
+if TYPE_CHECKING:  # imported where it is used: Newton loads only there
     import newton
-    from newton.solvers import SolverMuJoCo
-
-    from farm_warp.articulation.mujoco_c import MuJoCoCStepper
 
 ASSET = asset_dir() / "smpl_humanoid.xml"
 COORDS_PER_WORLD = 7 + sk.NUM_DOFS  # free joint (px py pz qx qy qz qw) + hinges
@@ -95,7 +93,11 @@ def build_humanoid_builder(config: SimConfig):
 
 
 class HumanoidWorlds:
-    """N independent humanoid worlds on shared ground, PD-controlled at ``config.control_hz``."""
+    """N independent humanoid worlds on shared ground, PD-controlled at ``config.control_hz``.
+
+    Actions in [-1, 1] become PD targets q* = base + action_scale * a, where the base is
+    ``config.action_offset`` or, with ``pd_reference``, the reference pose given in
+    ``arrays.reference_q`` / ``reference_qd`` each step: q_ref + (kd / kp) qd_ref (kernels/pd.py)."""
 
     def __init__(
         self,
@@ -103,6 +105,7 @@ class HumanoidWorlds:
         device: str | None = "cpu",
         config: SimConfig | None = None,
         add_ground: Callable | None = None,
+        pd_reference: bool = False,
     ):
         """``add_ground(builder)`` adds the terrain; default: a flat ground plane at z = 0."""
         if not isinstance(num_worlds, (int, np.integer)) or isinstance(num_worlds, bool) or num_worlds < 1:
@@ -112,31 +115,64 @@ class HumanoidWorlds:
         self.device = resolve_device(device)
         self.torch_device = torch_device(self.device)
         self.num_worlds = n = int(num_worlds)
+        self.pd_reference = pd_reference
 
         self.model = model = build_model(config, n, self.device, add_ground)
         self.physics = resolve_physics(config.physics, self.device.is_cuda)
-        self.solver, self.c_engine = build_solver(model, config, self.physics, n)
         self.state_0, self.state_1 = model.state(), model.state()
         self.control = model.control()
 
+        self._allocate(pd_reference)
+        self.engine = engine_class(self.physics)(
+            EngineContext(
+                model=model,
+                config=config,
+                num_worlds=n,
+                states=(self.state_0, self.state_1),
+                control=self.control,
+                targets=self._targets,
+                pd_torques=self._pd_torques,
+                root_com=self.root_com,
+                coords_per_world=COORDS_PER_WORLD,
+                dofs_per_world=DOFS_PER_WORLD,
+            )
+        )
+        self._make_views()
+        # What kernels outside this class read and write (the env's step): the same arrays after
+        # every control step, since an even number of substeps swaps the state buffers back.
+        self.arrays = WorldArrays(
+            *state_arrays(self.state_0),
+            self._body_lin_vel,
+            self._power,
+            self._actions,
+            self._reference_q,
+            self._reference_qd,
+        )
+        self._step = StepGraph(self.segments(), self.device, capture=config.use_graph)
+        self.stand_all()  # undoes the warm-up step of the capture
+
+    def _allocate(self, pd_reference: bool) -> None:
+        """The PD parameters and inputs, the step's outputs, and the states reset() writes."""
+        config, n = self.config, self.num_worlds
         # Per-DoF PD parameters (the asset's gains times gain_scale), shared by all worlds.
         dofs = sk.dof_arrays()
         dev = self.device
         self.kp: wp.array = wp.array(dofs["stiffness"] * config.gain_scale, dtype=float, device=dev)
         self.kd: wp.array = wp.array(dofs["damping"] * config.gain_scale, dtype=float, device=dev)
         self.effort_limit: wp.array = wp.array(dofs["effort_limit"], dtype=float, device=dev)
-        # Per world: the env may rewrite it every step (residual targets around the reference).
-        self._action_offset = wp.full((n, sk.NUM_DOFS), config.action_offset, dtype=float, device=dev)
         self.action_scale = wp.full(sk.NUM_DOFS, config.action_scale, dtype=float, device=dev)
+        shape = (n, sk.NUM_DOFS) if pd_reference else (1, sk.NUM_DOFS)  # unread without pd_reference
+        self._reference_q = wp.zeros(shape, dtype=float, device=dev)
+        self._reference_qd = wp.zeros(shape, dtype=float, device=dev)
 
         self._actions = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
         self._targets = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
         self._torques = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
         self._power = wp.zeros(n, dtype=float, device=dev)
         self._body_lin_vel = wp.zeros(n * sk.NUM_BODIES, dtype=wp.vec3, device=dev)
-        self.root_com = wp.vec3(*present(model.body_com, "model.body_com").numpy()[0].tolist())
+        self.root_com = wp.vec3(*present(self.model.body_com, "model.body_com").numpy()[0].tolist())
 
-        # Staging buffers for resets (rows of the masked worlds are used).
+        # The states reset() writes (rows of the masked worlds are read): its torch inputs, on the device.
         self._reset_mask = wp.zeros(n + 1, dtype=bool, device=dev)  # +1: Newton's global world slot
         self._reset_root_pos = wp.zeros((n, 3), dtype=float, device=dev)
         self._reset_root_quat = wp.zeros((n, 4), dtype=float, device=dev)
@@ -144,13 +180,6 @@ class HumanoidWorlds:
         self._reset_root_ang_vel = wp.zeros((n, 3), dtype=float, device=dev)
         self._reset_q = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
         self._reset_qd = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
-
-        self._make_views()
-        # What kernels outside this class read and write (the env's step): the same arrays after
-        # every control step, since an even number of substeps swaps the state buffers back.
-        self.arrays = WorldArrays(*state_arrays(self.state_0), self._body_lin_vel, self._action_offset, self._power)
-        self._step = StepGraph(self.segments(), dev, capture=config.use_graph)
-        self.stand_all()  # undoes the warm-up step of the capture
 
     def stand_all(self) -> None:
         """Every world in the zero pose at rest, soles just above the ground, solver buffers cleared."""
@@ -181,44 +210,35 @@ class HumanoidWorlds:
         self.body_ang_vel = body_qd[..., 3:6]  # (N, 24, 3)
         self.root_lin_vel = lin[:, 0]  # origin velocity of the pelvis
         self.actions = wp.to_torch(self._actions)  # (N, 69): write actions here, then step()
-        self.action_offset = wp.to_torch(self._action_offset)  # (N, 69): q* = offset + scale * a
         self.joint_targets = wp.to_torch(self._targets)  # (N, 69) PD targets of the last step
         self.torques = wp.to_torch(self._torques)  # (N, 69) PD torques of the last substep
         self.power = wp.to_torch(self._power)  # (N,) mean over substeps of sum |tau * qd|, W
 
     # ------------------------------------------------------------------ stepping
     def segments(self) -> list[Segment]:
-        """The control step (PD targets from ``actions``, then the physics substeps) as Warp
-        launches and host calls, for :class:`StepGraph`: one run of launches on MuJoCo Warp; on
-        MuJoCo's C engine, launches around each rollout, which runs on the host between them."""
-        if self.c_engine is None:
-            return [
-                Segment(self._actions_to_targets),
-                Segment(self._substeps_warp),
-                Segment(self._update_body_velocities),
-            ]
-        c = self.c_engine
-        segments = [Segment(self._actions_to_targets)]
-        for _ in range(self.config.substeps // c.steps):
-            load, store = functools.partial(self._load_rollout, c), functools.partial(self._store_rollout, c)
-            segments += [Segment(load), Segment(c.run, host=True), Segment(store)]
-        return [*segments, Segment(self._forward_kinematics), Segment(self._update_body_velocities)]
+        """The control step (PD targets from ``actions``, the engine's physics substeps, the body
+        velocities) as Warp launches and host calls, for :class:`StepGraph`."""
+        return [Segment(self._actions_to_targets), *self.engine.segments(), Segment(self._update_body_velocities)]
 
     def _actions_to_targets(self) -> None:
         wp.launch(
             pd_kernels.actions_to_targets,
             dim=(self.num_worlds, sk.NUM_DOFS),
-            inputs=[self._actions, self._action_offset, self.action_scale, COORDS_PER_WORLD, 7],
+            inputs=[
+                self._actions,
+                self.config.action_offset,
+                self.action_scale,
+                int(self.pd_reference),
+                self._reference_q,
+                self._reference_qd,
+                self.kp,
+                self.kd,
+                COORDS_PER_WORLD,
+                7,
+            ],
             outputs=[self.control.joint_target_q, self._targets, self._power],
             device=self.device,
         )
-
-    def _substeps_warp(self) -> None:
-        cfg = self.config
-        for _ in range(cfg.substeps):
-            self._pd_torques(self.state_0)
-            self.solver.step(self.state_0, self.state_1, self.control, None, cfg.physics_dt)
-            self.state_0, self.state_1 = self.state_1, self.state_0
 
     def _pd_torques(self, state) -> None:
         """One substep's PD torques from ``state`` (into joint_f too in explicit mode) and power."""
@@ -244,23 +264,6 @@ class HumanoidWorlds:
             device=self.device,
         )
 
-    # MuJoCo's C engine steps the worlds in rollouts of ``steps`` substeps each (all of the control
-    # step with position actuators; one with explicit torques). The PD torques and power of the
-    # substeps inside a rollout come from the states it returns, as on MuJoCo Warp; the body poses
-    # stay in the rollout, so Newton's FK follows the last one.
-    def _load_rollout(self, c: MuJoCoCStepper) -> None:
-        s0 = state_arrays(self.state_0)
-        self._pd_torques(self.state_0)
-        c.load(s0.joint_q, s0.joint_qd, self.root_com, COORDS_PER_WORLD, DOFS_PER_WORLD)
-        c.set_controls(self._targets, present(self.control.joint_f, "control.joint_f"), DOFS_PER_WORLD)
-
-    def _store_rollout(self, c: MuJoCoCStepper) -> None:
-        s0, s1 = state_arrays(self.state_0), state_arrays(self.state_1)
-        for step in range(c.steps - 1):
-            c.store(step, s1.joint_q, s1.joint_qd, self.root_com, COORDS_PER_WORLD, DOFS_PER_WORLD)
-            self._pd_torques(self.state_1)
-        c.store(c.steps - 1, s0.joint_q, s0.joint_qd, self.root_com, COORDS_PER_WORLD, DOFS_PER_WORLD)
-
     def _update_body_velocities(self) -> None:
         wp.launch(
             state_kernels.body_origin_velocity,
@@ -271,7 +274,7 @@ class HumanoidWorlds:
         )
 
     def step(self, actions: torch.Tensor | None = None) -> None:
-        """One control step: PD targets from ``self.actions`` (or ``actions``), 4 physics substeps."""
+        """One control step: PD targets from ``self.actions`` (or ``actions``), then the physics substeps."""
         if actions is not None:
             self.set_actions(actions)
         self._step()
@@ -281,7 +284,7 @@ class HumanoidWorlds:
         self.actions.copy_(actions)
 
     def persistent_arrays(self) -> dict[str, wp.array]:
-        """Everything the next step depends on: the state and the solver's warm start."""
+        """Everything the next step depends on: the state and the engine's carried solver state."""
         s0 = state_arrays(self.state_0)
         arrays = {
             "joint_q": s0.joint_q,
@@ -290,9 +293,7 @@ class HumanoidWorlds:
             "body_qd": s0.body_qd,
             "body_lin_vel": self._body_lin_vel,
         }
-        if self.c_engine is None:  # MuJoCo's C engine keeps no warm start between control steps
-            arrays["qacc_warmstart"] = self.solver.mjw_data.qacc_warmstart
-        return arrays
+        return {**arrays, **self.engine.persistent_arrays()}
 
     # ------------------------------------------------------------------ resets
     def reset(
@@ -312,51 +313,24 @@ class HumanoidWorlds:
         """
         ids = self._ids(env_ids)
         k = int(ids.numel())
-        tensors = {
-            "root_pos": (root_pos, 3),
-            "root_quat": (root_quat, 4),
-            "joint_q": (joint_q, sk.NUM_DOFS),
-            "root_lin_vel": (root_lin_vel, 3),
-            "root_ang_vel": (root_ang_vel, 3),
-            "joint_qd": (joint_qd, sk.NUM_DOFS),
+        given = {
+            "root_pos": (root_pos, 3, self._reset_root_pos),
+            "root_quat": (root_quat, 4, self._reset_root_quat),
+            "joint_q": (joint_q, sk.NUM_DOFS, self._reset_q),
+            "root_lin_vel": (root_lin_vel, 3, self._reset_root_lin_vel),
+            "root_ang_vel": (root_ang_vel, 3, self._reset_root_ang_vel),
+            "joint_qd": (joint_qd, sk.NUM_DOFS, self._reset_qd),
         }
-        for name, (t, width) in tensors.items():
+        for name, (t, width, _) in given.items():
             if t is not None and tuple(t.shape) != (k, width):
                 raise ValueError(f"reset: {name} must have shape ({k}, {width}), got {tuple(t.shape)}")
-        staged = {
-            "root_pos": self._reset_root_pos,
-            "root_quat": self._reset_root_quat,
-            "joint_q": self._reset_q,
-            "root_lin_vel": self._reset_root_lin_vel,
-            "root_ang_vel": self._reset_root_ang_vel,
-            "joint_qd": self._reset_qd,
-        }
-        for name, buf in staged.items():
+        for value, _, buf in given.values():
             view = wp.to_torch(buf)
-            value = tensors[name][0]
             view[ids] = 0.0 if value is None else value.to(view.device, view.dtype)
         mask = wp.to_torch(self._reset_mask)
         mask.zero_()
         mask[ids] = True
-        self.apply_reset()
-
-    def reset_buffers(self) -> dict[str, wp.array]:
-        """The staging arrays that :meth:`apply_reset` reads (for kernels that reset in place)."""
-        return {
-            "mask": self._reset_mask,
-            "root_pos": self._reset_root_pos,
-            "root_quat": self._reset_root_quat,
-            "root_lin_vel": self._reset_root_lin_vel,
-            "root_ang_vel": self._reset_root_ang_vel,
-            "joint_q": self._reset_q,
-            "joint_qd": self._reset_qd,
-        }
-
-    def apply_reset(self) -> None:
-        """Write the staged states of the masked worlds, clear their solver warm-start, run FK.
-
-        Pure kernel launches on the device, so it can run inside a captured graph."""
-        n, dev = self.num_worlds, self.device
+        n = self.num_worlds
         wp.launch(
             state_kernels.write_world_state,
             dim=n,
@@ -373,29 +347,21 @@ class HumanoidWorlds:
                 DOFS_PER_WORLD,
             ],
             outputs=[self.state_0.joint_q, self.state_0.joint_qd],
-            device=dev,
+            device=self.device,
         )
-        self.restart_solver(self._reset_mask)
+        self.restart(self._reset_mask)
 
-    def restart_solver(self, mask: wp.array) -> None:
-        """Clear the solver's warm start of the worlds in ``mask`` (length N + 1, Newton's global
-        slot last) and recompute their body poses and velocities from joint_q / joint_qd."""
-        from newton import StateFlags
-
-        if self.c_engine is None:  # the C path starts every control step's solve cold anyway
-            self.solver.reset(self.state_0, world_mask=mask, flags=int(StateFlags(0)))
-        self._eval_fk(mask[: self.num_worlds])
-
-    def _eval_fk(self, mask: wp.array | None) -> None:
-        self._forward_kinematics(mask)
-        self._update_body_velocities()
-
-    def _forward_kinematics(self, mask: wp.array | None = None) -> None:
-        """Body poses and COM velocities of the (masked) worlds from joint_q / joint_qd."""
+    def restart(self, mask: wp.array) -> None:
+        """After the joint state (joint_q / joint_qd) of the worlds in ``mask`` (N + 1 bools,
+        Newton's global slot last) was written: clear their carried solver state and recompute
+        their body poses and velocities. Pure launches on the device, so it can run inside a
+        captured graph."""
         import newton
 
+        self.engine.restart(mask)
         s0 = state_arrays(self.state_0)
-        newton.eval_fk(self.model, s0.joint_q, s0.joint_qd, self.state_0, mask=mask)
+        newton.eval_fk(self.model, s0.joint_q, s0.joint_qd, self.state_0, mask=mask[: self.num_worlds])
+        self._update_body_velocities()
 
     def _ids(self, env_ids) -> torch.Tensor:
         t = torch.as_tensor(env_ids, device=self.torch_device)
@@ -411,16 +377,21 @@ class HumanoidWorlds:
 
 @dataclass(frozen=True)
 class WorldArrays:
-    """The worlds' state as flat Warp arrays. The same objects after every control step (an even
-    number of substeps swaps the state buffers back), so a captured graph may hold them."""
+    """The worlds' state and PD inputs as Warp arrays, for kernels outside this class (the env's
+    step). The same objects after every control step (an even number of substeps swaps the state
+    buffers back), so a captured graph may hold them."""
 
     joint_q: wp.array  # (N * 76,) free joint (x, y, z, qx, qy, qz, qw) + 69 hinges per world
     joint_qd: wp.array  # (N * 75,) the root's COM velocity and angular velocity (world) + hinges
     body_q: wp.array  # (N * 24,) transforms
     body_qd: wp.array  # (N * 24,) spatial velocities at each body's COM
     body_lin_vel: wp.array  # (N * 24,) vec3: velocity of each body's origin
-    action_offset: wp.array  # (N, 69): q* = offset + scale * a, written by the env each step
     power: wp.array  # (N,): mean over substeps of sum |tau * qd|
+    actions: wp.array  # (N, 69): the step's actions in [-1, 1] (the torch view ``actions``)
+    # With pd_reference, (N, 69): the reference hinge angles and velocities that this step's PD
+    # targets are residual around; written by their owner (the env's reference) before each step.
+    reference_q: wp.array
+    reference_qd: wp.array
 
 
 def build_model(config: SimConfig, num_worlds: int, device: wp.Device, add_ground: Callable | None) -> newton.Model:
@@ -444,43 +415,6 @@ def build_model(config: SimConfig, num_worlds: int, device: wp.Device, add_groun
     return model
 
 
-def build_solver(
-    model: newton.Model, config: SimConfig, physics: str, num_worlds: int
-) -> tuple[SolverMuJoCo, MuJoCoCStepper | None]:
-    """Newton's MuJoCo solver, and on the C path the stepper that runs MuJoCo's C engine over
-    every world (Newton then only converts the model, from its template world)."""
-    from newton.solvers import SolverMuJoCo
-
-    on_c = physics == "mujoco_c"
-    solver = SolverMuJoCo(
-        model,
-        use_mujoco_cpu=on_c,
-        separate_worlds=True if on_c else None,  # C: the template world alone
-        solver=config.solver,
-        integrator=config.integrator,
-        cone=config.cone,
-        iterations=config.iterations,
-        ls_iterations=config.ls_iterations,
-        impratio=config.impratio,
-        njmax=config.njmax,
-        nconmax=config.nconmax,
-    )
-    if not on_c:
-        # Hitting the iteration cap is routine with 10 iterations (mjlab's setting); capacity
-        # overflows (contacts, constraint rows) still print.
-        import mujoco_warp as mjw
-
-        opt = solver.mjw_model.opt
-        opt.warn_overflow = int(opt.warn_overflow) & ~int(mjw.OverflowType.ITERATIONS | mjw.OverflowType.LS_ITERATIONS)
-        return solver, None
-    from farm_warp.articulation.mujoco_c import MuJoCoCStepper, default_threads
-
-    explicit = config.pd_mode == "explicit"
-    steps = 1 if explicit else config.substeps  # explicit torques change every substep
-    threads = config.cpu_threads or default_threads()
-    return solver, MuJoCoCStepper(solver.mj_model, num_worlds, config.physics_dt, steps, explicit, threads)
-
-
 class StateArrays(NamedTuple):
     """A Newton State's arrays that an articulation always has (Newton types them optional)."""
 
@@ -499,55 +433,6 @@ def present(array: wp.array | None, what: str) -> wp.array:
     if array is None:
         raise RuntimeError(f"Newton's {what} is missing: the model has no articulation")
     return array
-
-
-@dataclass(frozen=True)
-class Segment:
-    """Part of a step: Warp launches (which a graph can capture), or a call on the host."""
-
-    run: Callable[[], None]
-    host: bool = False
-
-
-class StepGraph:
-    """A step made of segments: each run of Warp launches between host calls is replayed as one
-    captured graph (CUDA, or Warp's CPU graph), and the host calls (MuJoCo's C rollouts) run
-    between the graphs. ``capture`` False runs the launches as they are. Capturing takes one
-    warm-up step, which compiles the kernels and lets the solver allocate outside the capture:
-    the owner undoes it."""
-
-    def __init__(self, segments: list[Segment], device: wp.Device, capture: bool = True):
-        runs: list[Segment] = []
-        for s in segments:  # adjacent launches become one run, one graph
-            if runs and not s.host and not runs[-1].host:
-                runs[-1] = Segment(_chain(runs[-1].run, s.run))
-            else:
-                runs.append(s)
-        self.graphs = 0
-        self._calls = [s.run for s in runs]
-        if capture:
-            for call in self._calls:
-                call()
-            self._calls = [s.run if s.host else self._captured(s.run, device) for s in runs]
-
-    def _captured(self, launches: Callable[[], None], device: wp.Device) -> Callable[[], None]:
-        with wp.ScopedCapture(device=device) as capture:
-            launches()
-        self.graphs += 1
-        graph = capture.graph
-        return lambda: wp.capture_launch(graph)
-
-    def __call__(self) -> None:
-        for call in self._calls:
-            call()
-
-
-def _chain(*calls: Callable[[], None]) -> Callable[[], None]:
-    def run() -> None:
-        for call in calls:
-            call()
-
-    return run
 
 
 def check_action_shape(actions, num_worlds: int) -> None:

@@ -19,6 +19,9 @@ import os
 import numpy as np
 import warp as wp
 
+from farm_warp.articulation.engine import EngineContext, PhysicsEngine
+from farm_warp.articulation.mujoco_warp import newton_mujoco_solver
+from farm_warp.articulation.step_graph import Segment
 from farm_warp.kernels import mujoco_state
 
 
@@ -112,3 +115,49 @@ class MuJoCoCStepper:
             outputs=[joint_q, joint_qd],
             device="cpu",
         )
+
+
+class MuJoCoCEngine(PhysicsEngine):
+    """The control step in rollouts of ``stepper.steps`` substeps (all of it with position
+    actuators; one substep with explicit torques, which change every substep). The PD torques and
+    power of the substeps inside a rollout come from the states it returns, as on MuJoCo Warp; the
+    body poses stay in the rollout, so Newton's FK follows the last one."""
+
+    def __init__(self, ctx: EngineContext) -> None:
+        super().__init__(ctx)
+        cfg = ctx.config
+        # Newton converts the model from its template world alone (separate_worlds); every world
+        # then steps on that one MjModel.
+        self.solver = newton_mujoco_solver(ctx.model, cfg, use_mujoco_cpu=True, separate_worlds=True)
+        explicit = cfg.pd_mode == "explicit"
+        steps = 1 if explicit else cfg.substeps
+        threads = cfg.cpu_threads or default_threads()
+        self.stepper = MuJoCoCStepper(self.solver.mj_model, ctx.num_worlds, cfg.physics_dt, steps, explicit, threads)
+
+    def segments(self) -> list[Segment]:
+        c = self.stepper
+        segments: list[Segment] = []
+        for _ in range(self.ctx.config.substeps // c.steps):
+            segments += [Segment(self._load), Segment(c.run, host=True), Segment(self._store)]
+        return [*segments, Segment(self._forward_kinematics)]
+
+    def _load(self) -> None:
+        ctx = self.ctx
+        s0 = ctx.states[0]
+        ctx.pd_torques(s0)
+        self.stepper.load(s0.joint_q, s0.joint_qd, ctx.root_com, ctx.coords_per_world, ctx.dofs_per_world)
+        self.stepper.set_controls(ctx.targets, ctx.control.joint_f, ctx.dofs_per_world)
+
+    def _store(self) -> None:
+        ctx, c = self.ctx, self.stepper
+        s0, s1 = ctx.states
+        for step in range(c.steps - 1):
+            c.store(step, s1.joint_q, s1.joint_qd, ctx.root_com, ctx.coords_per_world, ctx.dofs_per_world)
+            ctx.pd_torques(s1)
+        c.store(c.steps - 1, s0.joint_q, s0.joint_qd, ctx.root_com, ctx.coords_per_world, ctx.dofs_per_world)
+
+    def _forward_kinematics(self) -> None:
+        import newton
+
+        s0 = self.ctx.states[0]
+        newton.eval_fk(self.ctx.model, s0.joint_q, s0.joint_qd, s0)

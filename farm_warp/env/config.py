@@ -41,37 +41,43 @@ class TerrainConfig:
 
 @dataclass
 class Term:
-    """One shaped reward term: ``weight * exp(-scale * error)``."""
+    """One reward term, measured by the Warp function registered under its name in the table
+    (kernels/rewards.py, ``@reward_term``): ``weight * exp(-scale * e)`` of its error e, or with no
+    scale the penalty ``-weight * e``. Zero for an episode's first ``free_steps`` steps."""
 
     weight: float
-    scale: float
+    scale: float | None = None
+    free_steps: int = 0
 
 
-def _term(weight: float, scale: float):
-    return field(default_factory=lambda: Term(weight, scale))
+def _term(weight: float, scale: float | None = None, free_steps: int = 0):
+    return field(default_factory=lambda: Term(weight, scale, free_steps))
 
 
 @dataclass
 class RewardConfig:
-    """The reward's table: r = sum over the shaped terms of weight exp(-scale e) - power_coef *
-    sum |tau qd|. Each e is a mean over the bodies of a squared error, measured by
-    kernels/rewards.py in this table's order; the logged names (``REWARD_TERMS``) follow it."""
+    """The reward's table: r = sum over its terms, in this order (the logged ``reward/<name>``
+    and the columns of ``info["reward_terms"]`` follow it). A term is a field of type Term here
+    and a function of the same name in kernels/rewards.py (docs/extending.md)."""
 
-    pos: Term = _term(0.5, 100.0)  # body positions, m^2
+    pos: Term = _term(0.5, 100.0)  # body positions, mean squared error, m^2
     rot: Term = _term(0.3, 10.0)  # body rotation angles, rad^2
     vel: Term = _term(0.1, 0.5)  # body linear velocities, (m/s)^2
     ang_vel: Term = _term(0.1, 0.1)  # body angular velocities, (rad/s)^2
     root_height: Term = _term(0.2, 100.0)  # the root's height, m^2
-    power_coef: float = 1e-5
-    power_free_steps: int = 5  # no power penalty in the first steps after a reset
+    power: Term = _term(1e-5, free_steps=5)  # PD power sum |tau qd|, W: off while PD settles after a reset
 
-    def shaped(self) -> dict[str, Term]:
-        """The shaped terms by name, in the table's order."""
+    def terms(self) -> dict[str, Term]:
+        """The terms by name, in the table's order."""
         return {f.name: getattr(self, f.name) for f in fields(self) if isinstance(getattr(self, f.name), Term)}
 
-
-# The reward's terms as logged (reward/<term>) and in info["reward_terms"]: the shaped ones, then power.
-REWARD_TERMS = (*RewardConfig().shaped(), "power")
+    def validate(self) -> None:
+        for name, t in self.terms().items():
+            if t.weight < 0 or (t.scale is not None and t.scale < 0) or t.free_steps < 0:
+                raise ValueError(
+                    f"RewardConfig.{name}: weight, scale and free_steps must be >= 0 "
+                    f"(a penalty is a term without a scale), got {t}"
+                )
 
 
 @dataclass
@@ -131,6 +137,7 @@ class EnvConfig:
 
     def validate(self) -> None:
         self.sim.validate()
+        self.reward.validate()
         self.terrain.validate()
         self.start_bins.validate()
         if self.num_envs < 1:

@@ -4,11 +4,12 @@
     obs = env.reset()                       # {"self": (N, 358), "targets": (N, K, 433), "terrain": (N, 256)}
     obs, reward, terminated, truncated, info = env.step(actions)   # actions (N, 69) in [-1, 1]
 
-One step: PD control + 4 physics substeps, advance motion time by dt * v, reward and
+One step: PD control and the physics substeps, advance motion time by dt * v, reward and
 termination against the reference, reset of the done envs (reference state init),
-observations. Everything runs in Warp kernels on the env's device; on CUDA one step is
-one CUDA graph replay (a Warp CPU graph on cpu). The returned tensors are views of the
-env's buffers, valid until the next step: copy what you keep.
+observations. Everything runs in Warp kernels on the env's device, replayed as captured
+graphs (CUDA graphs, or Warp's CPU graphs; an engine that steps on the host, such as MuJoCo's
+C engine, runs between them). The returned tensors are views of the env's buffers, valid
+until the next step: copy what you keep.
 """
 
 from __future__ import annotations
@@ -20,18 +21,23 @@ import torch
 import warp as wp
 
 from farm_warp import skeleton as sk
-from farm_warp.articulation.humanoid import HumanoidWorlds, Segment, StepGraph, check_action_shape, resolve_device
+from farm_warp.articulation.humanoid import (
+    COORDS_PER_WORLD,
+    DOFS_PER_WORLD,
+    HumanoidWorlds,
+    check_action_shape,
+    resolve_device,
+)
+from farm_warp.articulation.step_graph import Segment, StepGraph
 from farm_warp.env.config import EnvConfig
 from farm_warp.env.start_bins import StartBins
 from farm_warp.env.terrain import Terrain
 from farm_warp.kernels import episodes as ep
-from farm_warp.kernels import motion as motion_kernels
 from farm_warp.kernels import observations as obs_kernels
-from farm_warp.kernels import pd as pd_kernels
 from farm_warp.kernels import rewards as reward_kernels
 from farm_warp.kernels import terrain as terrain_kernels
 from farm_warp.motion.library import MotionLibrary
-from farm_warp.motion.reference import ReferenceSampler
+from farm_warp.motion.reference import Reference
 
 
 class TrackingEnv:
@@ -55,13 +61,45 @@ class TrackingEnv:
         self.terrain = Terrain(cfg.terrain, str(self.device))
         self.dt = cfg.sim.control_dt
         self.art = HumanoidWorlds(
-            n, str(self.device), dataclasses.replace(cfg.sim, use_graph=False), add_ground=self.terrain.add_to
+            n,
+            str(self.device),
+            dataclasses.replace(cfg.sim, use_graph=False),
+            add_ground=self.terrain.add_to,
+            pd_reference=cfg.residual_actions,
         )
-        dev = self.device
-        k = cfg.future_frames
-        lib = self.motions
+        self._allocate_episodes()
+        arrays = self.art.arrays
+        self.reference = Reference(
+            self.motions,
+            (self._clip, self._time, self._speed),
+            cfg.future_frames,
+            self.dt,
+            self._origin,
+            self.terrain.grid if self.terrain.rough else None,
+            (arrays.reference_q, arrays.reference_qd) if cfg.residual_actions else None,
+        )
+        self.now, self.targets = self.reference.now, self.reference.targets
+        # Hinge angles of the reference at each env's current time: PD targets that replay the clip.
+        self.reference_joint_q = self.reference.torch["joint_q"]
+        self.reward_terms = tuple(cfg.reward.terms())  # the names of info["reward_terms"]' columns
+        self._allocate_outputs()
+        self._reward_kernel = reward_kernels.tracking_reward_kernel(self.reward_terms)
+        self._tracking_state = self._make_tracking_state()
+        self._reward_params = self._make_reward_params(auto_reset=cfg.auto_reset)
+        self._measure_params = self._make_reward_params(auto_reset=False)
+        self._start_params = self._make_start_params()
 
-        # Episode state.
+        self.reset()
+        state = self._save_episode_state() if cfg.sim.use_graph else None
+        steps = [*self.art.segments(), Segment(self._after_physics)]
+        self._step_graph = StepGraph(steps, self.device, capture=cfg.sim.use_graph)
+        if state is not None:
+            self._restore_episode_state(state)  # undo the capture's warm-up step
+
+    def _allocate_episodes(self) -> None:
+        """Each env's episode (clip, motion time, speed, step, placement), the clip sampling
+        weights, the reset mask and the start bins."""
+        cfg, n, dev, lib = self.config, self.num_envs, self.device, self.motions
         self._clip = wp.zeros(n, dtype=wp.int32, device=dev)
         self._time = wp.zeros(n, dtype=float, device=dev)
         self._speed = wp.ones(n, dtype=float, device=dev)
@@ -71,6 +109,9 @@ class TrackingEnv:
         self._counter = wp.zeros(1, dtype=wp.int32, device=dev)
         self._cumulative = wp.zeros(lib.num_clips, dtype=float, device=dev)
         self._duration: wp.array = wp.array(lib.durations, dtype=float, device=dev)
+        # The envs a reset starts anew (+1: Newton's global world slot, always off).
+        self._reset_mask = wp.zeros(n + 1, dtype=wp.bool, device=dev)
+        self._previous_actions = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
         self.start_bins = None
         if cfg.start_bins.enabled:
             self.start_bins = StartBins(cfg.start_bins, lib.durations, cfg.start_margin, n, dev)
@@ -80,22 +121,15 @@ class TrackingEnv:
             self._bin_cdf = wp.zeros(1, dtype=float, device=dev)
         self.set_clip_weights(lib.weights)
 
-        # Reference frames: now (reward, reset state) and K future targets (observations).
-        self.now = ReferenceSampler(lib, n, 1, first_offset=0, dt=self.dt)
-        self.targets = ReferenceSampler(lib, n, k, first_offset=1, dt=self.dt)
-        self._ref_q = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
-        self._ref_qd = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
-        # The reference at the end of the coming step (the residual targets' base).
-        self._next_q = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
-        self._next_qd = wp.zeros((n, sk.NUM_DOFS), dtype=float, device=dev)
-
-        # Outputs.
-        shapes = cfg.observation_shapes()
+    def _allocate_outputs(self) -> None:
+        """The observations, reward, flags and metrics a step writes, with their torch views."""
+        n, dev = self.num_envs, self.device
+        shapes = self.config.observation_shapes()
         self._obs_self = wp.zeros((n, *shapes["self"]), dtype=float, device=dev)
         self._obs_targets = wp.zeros((n, *shapes["targets"]), dtype=float, device=dev)
         self._obs_terrain = wp.zeros((n, *shapes["terrain"]), dtype=float, device=dev)
         self._reward = wp.zeros(n, dtype=float, device=dev)
-        self._terms = wp.zeros((n, reward_kernels.NUM_TERMS), dtype=float, device=dev)
+        self._terms = wp.zeros((n, len(self.reward_terms)), dtype=float, device=dev)
         self._terminated = wp.zeros(n, dtype=wp.bool, device=dev)
         self._truncated = wp.zeros(n, dtype=wp.bool, device=dev)
         self._mpjpe_g = wp.zeros(n, dtype=float, device=dev)
@@ -103,11 +137,6 @@ class TrackingEnv:
         self._max_err = wp.zeros(n, dtype=float, device=dev)
         self._ref_body_speed = wp.zeros(n, dtype=float, device=dev)
         self._episode_length = wp.zeros(n, dtype=wp.int32, device=dev)
-        self._reward_params = self._make_reward_params()
-        self._measure_params = self._make_reward_params()
-        self._measure_params.auto_reset = 0
-        self._start_params = self._make_start_params()
-
         t = wp.to_torch
         self.obs = {"self": t(self._obs_self), "targets": t(self._obs_targets), "terrain": t(self._obs_terrain)}
         self.reward = t(self._reward)
@@ -118,23 +147,13 @@ class TrackingEnv:
             "mpjpe_l": t(self._mpjpe_l),  # m, the same relative to the roots
             "max_body_error": t(self._max_err),  # m, what termination tests
             "ref_body_speed": t(self._ref_body_speed),  # m/s, the reference's mean body speed now (router labels)
-            "reward_terms": t(self._terms),  # (N, 6): the columns of config.REWARD_TERMS
+            "reward_terms": t(self._terms),  # (N, T): the terms of config.reward, named in self.reward_terms
             "episode_length": t(self._episode_length),  # steps of the episode that just ended (where done)
             "clip": t(self._clip),  # after the step (and any reset)
             "time": t(self._time),
             "step": t(self._step),  # control steps into the current episode
             "speed": t(self._speed),
         }
-        # Hinge angles of the reference at each env's current time: PD targets that replay the clip.
-        self.reference_joint_q = t(self._ref_q)
-        self._reset_mask = self.art.reset_buffers()["mask"]
-
-        self.reset()
-        state = self._save_episode_state() if cfg.sim.use_graph else None
-        steps = [Segment(self._before_physics), *self.art.segments(), Segment(self._after_physics)]
-        self._step_graph = StepGraph(steps, dev, capture=cfg.sim.use_graph)
-        if state is not None:
-            self._restore_episode_state(state)  # undo the capture's warm-up step
 
     # ------------------------------------------------------------------ public API
     def reset(
@@ -193,8 +212,7 @@ class TrackingEnv:
             view.copy_(state[k].to(view.device))
         if self.start_bins is not None:
             self.start_bins.after_load()
-        self._sample_now()
-        self._sample_reference_joints()
+        self.reference.sample_now()
         self._observe()
 
     def set_clip_weights(self, weights) -> None:
@@ -225,7 +243,7 @@ class TrackingEnv:
     def measure(self):
         """Reward, terminated/truncated flags and metrics of the current state against the reference
         at the envs' current times, without stepping or resetting anything."""
-        self._sample_now()
+        self.reference.sample_now()
         self._score(self._measure_params)
         return self.reward, self.terminated, self.truncated, self.info
 
@@ -252,22 +270,11 @@ class TrackingEnv:
         self._observe()
 
     # ------------------------------------------------------------------ the step
-    # A step is these launches around the worlds' control step, replayed as captured graphs.
-    def _before_physics(self) -> None:
-        if self.config.residual_actions:
-            self._sample_reference_joints(lead=self.dt, q=self._next_q, qd=self._next_qd)
-            wp.launch(
-                pd_kernels.reference_offset,
-                dim=(self.num_envs, sk.NUM_DOFS),
-                inputs=[self._next_q, self._next_qd, self.art.kp, self.art.kd],
-                outputs=[self.art.arrays.action_offset],
-                device=self.device,
-            )
-
+    # A step is the worlds' control step, then these launches, replayed as captured graphs.
     def _after_physics(self) -> None:
         n, dev = self.num_envs, self.device
         wp.launch(ep.advance_time, dim=n, inputs=[self._speed, self.dt], outputs=[self._time, self._step], device=dev)
-        self._sample_now()
+        self.reference.sample_now()
         self._score(self._reward_params)
         if self.start_bins is not None:
             b = self.start_bins
@@ -278,39 +285,22 @@ class TrackingEnv:
                 outputs=[b.env_bin, b.entries, b.failures],
                 device=dev,
             )
+        wp.launch(
+            ep.keep_actions,
+            dim=(n, sk.NUM_DOFS),
+            inputs=[self.art.arrays.actions, self._reset_mask],
+            outputs=[self._previous_actions],
+            device=dev,
+        )
         self._reset_kernels(random_starts=True)
         self._observe()
         wp.launch(ep.increment, dim=1, outputs=[self._counter], device=dev)
 
     def _score(self, params: reward_kernels.RewardParams) -> None:
-        n, dev = self.num_envs, self.device
-        if self.terrain.rough:
-            wp.launch(
-                terrain_kernels.offset_reference,
-                dim=(n, 1),
-                inputs=[self.terrain.grid, self._origin],
-                outputs=[self.now.pos],
-                device=dev,
-            )
-        body_q, lin, body_qd = self._sim_arrays()
         wp.launch(
-            reward_kernels.tracking_reward,
-            dim=n,
-            inputs=[
-                params,
-                body_q,
-                lin,
-                body_qd,
-                self.now.pos,
-                self.now.quat,
-                self.now.lin_vel,
-                self.now.ang_vel,
-                self.art.arrays.power,
-                self._step,
-                self._time,
-                self._duration,
-                self._clip,
-            ],
+            self._reward_kernel,
+            dim=self.num_envs,
+            inputs=[params, self._tracking_state, self._time, self._duration, self._clip],
             outputs=[
                 self._reward,
                 self._terms,
@@ -322,13 +312,14 @@ class TrackingEnv:
                 self._episode_length,
                 self._reset_mask,
             ],
-            device=dev,
+            device=self.device,
         )
 
     def _reset_kernels(
         self, random_starts: bool, height_offset: float | None = None, keep_origin: bool = False
     ) -> None:
-        """Start new episodes in the envs whose reset mask is set (all launches, no host work)."""
+        """Start new episodes in the envs whose reset mask is set (all launches, no host work):
+        their reference state written into the worlds, once."""
         n, dev = self.num_envs, self.device
         if random_starts:
             wp.launch(
@@ -346,37 +337,32 @@ class TrackingEnv:
                 outputs=[self._clip, self._time, self._speed, self._step, self._anchor],
                 device=dev,
             )
-        self._sample_now()
-        self._sample_reference_joints()
-        staged = self.art.reset_buffers()
+        ref, arrays = self.reference, self.art.arrays
+        ref.sample_now(self._reset_mask, placed=False)  # the new episodes' first frames, in the clip's frame
         wp.launch(
             ep.write_reset_state,
             dim=n,
             inputs=[
                 self._reset_mask,
-                self.now.pos,
-                self.now.quat,
-                self.now.lin_vel,
-                self.now.ang_vel,
-                self._ref_q,
-                self._ref_qd,
+                ref.now.pos,
+                ref.now.quat,
+                ref.now.lin_vel,
+                ref.now.ang_vel,
+                ref.joint_q,
+                ref.joint_qd,
                 self._anchor,
                 self._origin_mode(keep_origin),
                 self.terrain.grid,
                 self.config.reset_height_offset if height_offset is None else height_offset,
+                self.art.root_com,
+                COORDS_PER_WORLD,
+                DOFS_PER_WORLD,
             ],
-            outputs=[
-                self._origin,
-                staged["root_pos"],
-                staged["root_quat"],
-                staged["root_lin_vel"],
-                staged["root_ang_vel"],
-                staged["joint_q"],
-                staged["joint_qd"],
-            ],
+            outputs=[self._origin, arrays.joint_q, arrays.joint_qd],
             device=dev,
         )
-        self.art.apply_reset()
+        ref.place_now(self._reset_mask)
+        self.art.restart(self._reset_mask)
 
     def _origin_mode(self, keep: bool) -> int:
         if not self.terrain.rough:
@@ -384,16 +370,10 @@ class TrackingEnv:
         return int(ep.ORIGIN_KEEP if keep else ep.ORIGIN_FROM_ANCHOR)
 
     def _observe(self) -> None:
+        """What the next step needs: the reference ahead (targets, and residual PD targets' base)
+        and the observations of the current state."""
         n, dev, k = self.num_envs, self.device, self.config.future_frames
-        self.targets.sample(self._clip, self._time, self._speed)
-        if self.terrain.rough:
-            wp.launch(
-                terrain_kernels.offset_reference,
-                dim=(n, k),
-                inputs=[self.terrain.grid, self._origin],
-                outputs=[self.targets.pos],
-                device=dev,
-            )
+        self.reference.sample_ahead()
         body_q, lin, body_qd = self._sim_arrays()
         wp.launch(
             obs_kernels.self_observation,
@@ -425,32 +405,6 @@ class TrackingEnv:
             device=dev,
         )
 
-    def _sample_now(self) -> None:
-        self.now.sample(self._clip, self._time, self._speed)
-
-    def _sample_reference_joints(
-        self, lead: float = 0.0, q: wp.array | None = None, qd: wp.array | None = None
-    ) -> None:
-        """Reference hinge angles and velocities at t + lead v (default: now, into _ref_q / _ref_qd)."""
-        lib = self.motions.wp
-        wp.launch(
-            motion_kernels.sample_joints,
-            dim=(self.num_envs, sk.NUM_DOFS),
-            inputs=[
-                lib["clip_start"],
-                lib["clip_frames"],
-                lib["clip_fps"],
-                lib["joint_q"],
-                lib["joint_qd"],
-                self._clip,
-                self._time,
-                self._speed,
-                lead,
-            ],
-            outputs=[self._ref_q if q is None else q, self._ref_qd if qd is None else qd],
-            device=self.device,
-        )
-
     def _sim_arrays(self):
         a = self.art.arrays
         return a.body_q, a.body_lin_vel, a.body_qd
@@ -475,19 +429,38 @@ class TrackingEnv:
                     "nothing was simulated"
                 )
 
-    def _make_reward_params(self) -> reward_kernels.RewardParams:
-        r, cfg = self.config.reward, self.config
+    def _make_tracking_state(self) -> reward_kernels.TrackingState:
+        """What the reward terms read: the worlds' arrays and the reference now (stable arrays, so
+        the captured step may hold the struct)."""
+        a, now = self.art.arrays, self.now
+        s = reward_kernels.TrackingState()
+        fields = {
+            "body_q": a.body_q,
+            "body_lin_vel": a.body_lin_vel,
+            "body_qd": a.body_qd,
+            "ref_pos": now.pos,
+            "ref_quat": now.quat,
+            "ref_lin_vel": now.lin_vel,
+            "ref_ang_vel": now.ang_vel,
+            "actions": a.actions,
+            "previous_actions": self._previous_actions,
+            "power": a.power,
+            "episode_step": self._step,
+        }
+        for name, array in fields.items():
+            setattr(s, name, array)
+        return s
+
+    def _make_reward_params(self, auto_reset: bool) -> reward_kernels.RewardParams:
+        cfg, dev = self.config, self.device
+        terms = list(cfg.reward.terms().values())
         p = reward_kernels.RewardParams()
-        shaped = r.shaped().values()
-        if len(shaped) != reward_kernels.NUM_SHAPED:  # a term added to the table but not to the kernel
-            raise ValueError(
-                f"RewardConfig has {len(shaped)} shaped terms; kernels/rewards.py measures {reward_kernels.NUM_SHAPED}"
-            )
-        p.weight = reward_kernels.shaped_vec(*[t.weight for t in shaped])
-        p.scale = reward_kernels.shaped_vec(*[t.scale for t in shaped])
-        p.power_coef, p.power_free_steps = r.power_coef, r.power_free_steps
+        p.term_weight = wp.array([t.weight for t in terms], dtype=float, device=dev)
+        p.term_scale = wp.array([t.scale or 0.0 for t in terms], dtype=float, device=dev)
+        p.term_shaped = wp.array([int(t.scale is not None) for t in terms], dtype=wp.int32, device=dev)
+        p.term_free_steps = wp.array([t.free_steps for t in terms], dtype=wp.int32, device=dev)
         p.termination_distance = cfg.termination_distance or 0.0
-        p.grace_steps, p.max_episode_steps, p.auto_reset = cfg.grace_steps, cfg.max_episode_steps, int(cfg.auto_reset)
+        p.grace_steps, p.max_episode_steps, p.auto_reset = cfg.grace_steps, cfg.max_episode_steps, int(auto_reset)
         return p
 
     def _make_start_params(self) -> ep.StartParams:
@@ -530,7 +503,6 @@ class TrackingEnv:
         wp.copy(self.art.arrays.joint_q, state["joint_q"])
         wp.copy(self.art.arrays.joint_qd, state["joint_qd"])
         self._mask_all()
-        self.art.restart_solver(self._reset_mask)
-        self._sample_now()
-        self._sample_reference_joints()
+        self.art.restart(self._reset_mask)
+        self.reference.sample_now()
         self._observe()

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from farm_warp.env import EnvConfig, TrackingEnv
-from farm_warp.evaluation.metrics import acceleration_error, mpjpe_global, mpjpe_local, velocity_error
+from farm_warp.evaluation.metrics import acceleration_error, velocity_error
 from farm_warp.motion.library import MotionLibrary
 from farm_warp.motion.stats import frame_joint_speed
 from farm_warp.policy.actor_critic import ActorCritic
@@ -188,6 +188,73 @@ def evaluate_clips(
     return evaluator.run(policy, speed, record, progress)
 
 
+class ChunkSums:
+    """What a chunk of clips accumulates per env on the device while it plays (one env per clip):
+    the error sums behind a ClipResult, and the actor's routing counts (``routes`` > 0)."""
+
+    def __init__(self, n: int, routes: int, sim: torch.Tensor, ref: torch.Tensor):
+        """``sim``, ``ref``: the body positions (n, 24, 3) at the clips' first frames."""
+        dev = sim.device
+        zeros = lambda: torch.zeros(n, device=dev)  # noqa: E731
+        self.mpjpe_g, self.mpjpe_l, self.max_g = zeros(), zeros(), zeros()  # m
+        self.vel, self.acc, self.vel_frames, self.acc_frames = zeros(), zeros(), zeros(), zeros()
+        self.fell = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.failing = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.survived = torch.zeros(n, dtype=torch.long, device=dev)
+        self.routes = torch.zeros(n, max(routes, 1), device=dev)
+        self._sim, self._ref = [sim], [ref]  # the last frames, for the velocity and acceleration errors
+
+    def add(self, live: torch.Tensor, info: dict, sim: torch.Tensor, ref: torch.Tensor, route=None) -> None:
+        """One frame: ``live`` (n,) float, 1 for the envs whose clip still plays; ``info``: the
+        env's step metrics (MPJPE as the env measures it); ``sim`` / ``ref``: body positions."""
+        g, l = info["mpjpe_g"], info["mpjpe_l"]
+        self.mpjpe_g += g * live
+        self.mpjpe_l += l * live
+        self.max_g = torch.maximum(self.max_g, g * live)
+        self.failing |= g > FAIL_MPJPE
+        self.survived += ((live > 0) & ~self.failing).long()
+        self.fell |= (live > 0) & (sim[:, 0, 2] < FALL_PELVIS) & (ref[:, 0, 2] > REF_UPRIGHT)
+        self.vel += velocity_error(torch.stack([self._sim[-1], sim]), torch.stack([self._ref[-1], ref]))[0] * live
+        self.vel_frames += live
+        if len(self._sim) >= 2:
+            window = (torch.stack([*self._sim, sim]), torch.stack([*self._ref, ref]))
+            self.acc += acceleration_error(*window)[0] * live
+            self.acc_frames += live
+        self._sim, self._ref = [self._sim[-1], sim], [self._ref[-1], ref]
+        if route is not None:
+            self.routes.scatter_add_(1, route[:, None], live[:, None])
+
+
+class ClipTrace:
+    """The per-frame series of one recorded clip (env ``i``): MPJPE_g, the actor's route, and the
+    simulated and reference body poses."""
+
+    def __init__(self, env: TrackingEnv, i: int):
+        self.i = i
+        self.series: dict[str, list] = {
+            k: [] for k in ("mpjpe_g", "experts", "sim_pos", "ref_pos", "sim_quat", "ref_quat")
+        }
+        self._poses(env)
+
+    def _poses(self, env: TrackingEnv) -> None:
+        i, now = self.i, env.now.torch
+        self.series["sim_pos"].append(env.art.body_pos[i].cpu().clone())
+        self.series["ref_pos"].append(now["pos"][i, 0].cpu().clone())
+        self.series["sim_quat"].append(env.art.body_quat[i].cpu().clone())
+        self.series["ref_quat"].append(now["quat"][i, 0].cpu().clone())
+
+    def add(self, env: TrackingEnv, route: torch.Tensor | None) -> None:
+        self.series["mpjpe_g"].append(float(env.info["mpjpe_g"][self.i]))
+        self.series["experts"].append(int(route[self.i]) if route is not None else 0)
+        self._poses(env)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {
+            k: (np.stack([x.numpy() for x in v]) if k.endswith(("pos", "quat")) else np.asarray(v))
+            for k, v in self.series.items()
+        }
+
+
 @torch.no_grad()
 def play_clips(
     env: TrackingEnv,
@@ -209,94 +276,49 @@ def play_clips(
     n = env.num_envs
     dev = env.torch_device
     played = chunk + [chunk[0]] * (n - len(chunk))  # pad with a repeated clip
-    clips = torch.tensor(played, device=dev)
     steps = torch.as_tensor(frames_left[played], device=dev)
-    total = int(steps.max())
     times = torch.as_tensor(start_frames[played], device=dev).float() * (env.dt * speed)
-    obs = env.reset(clips=clips, times=times, speeds=torch.full((n,), speed, device=dev))
-    experts = policy.cfg.moe.num_experts + 1 if policy is not None and policy.is_moe else 0
-    acc = {k: torch.zeros(n, device=dev) for k in ("g", "l", "vel", "acc", "max", "n_vel", "n_acc")}
-    fell = torch.zeros(n, dtype=torch.bool, device=dev)
-    survived = torch.zeros(n, dtype=torch.long, device=dev)
-    failing = torch.zeros(n, dtype=torch.bool, device=dev)
-    usage = torch.zeros(n, max(experts, 1), device=dev)
-    sim_hist = [env.art.body_pos.clone()]
-    ref_hist = [env.now.torch["pos"][:, 0].clone()]
-    want = [i for i, c in enumerate(chunk) if motions.clips[c].name in record]
-    traces = {
-        i: {
-            "mpjpe_g": [],
-            "experts": [],
-            "sim_pos": [sim_hist[0][i].cpu()],
-            "ref_pos": [ref_hist[0][i].cpu()],
-            "sim_quat": [env.art.body_quat[i].cpu().clone()],
-            "ref_quat": [env.now.torch["quat"][i, 0].cpu()],
-        }
-        for i in want
-    }
-    for t in range(1, total + 1):
+    obs = env.reset(clips=torch.tensor(played, device=dev), times=times, speeds=torch.full((n,), speed, device=dev))
+    routes = policy.actor.routes if policy is not None else 0
+    sums = ChunkSums(n, routes, env.art.body_pos.clone(), env.now.torch["pos"][:, 0].clone())
+    traces = [ClipTrace(env, i) for i, c in enumerate(chunk) if motions.clips[c].name in record]
+    for t in range(1, int(steps.max()) + 1):
+        route = None
         if policy is None:
             obs, _, _, _, info = env.step_reference()
-            aux = {}
         else:
             actions, _, _, aux = policy.act(obs, deterministic=generator is None, generator=generator)
             obs, _, _, _, info = env.step(actions)
+            route = policy.actor.route(aux) if routes else None
         live = (steps >= t).float()
-        sim, ref = env.art.body_pos.clone(), env.now.torch["pos"][:, 0].clone()
-        g, l = mpjpe_global(sim, ref), mpjpe_local(sim, ref)  # the metrics module's definitions, per env
-        acc["g"] += g * live
-        acc["l"] += l * live
-        acc["max"] = torch.maximum(acc["max"], g * live)
-        failing |= g > FAIL_MPJPE
-        survived += ((live > 0) & ~failing).long()
-        fell |= (live > 0) & (sim[:, 0, 2] < FALL_PELVIS) & (ref[:, 0, 2] > REF_UPRIGHT)
-        acc["vel"] += velocity_error(torch.stack([sim_hist[-1], sim]), torch.stack([ref_hist[-1], ref]))[0] * live
-        acc["n_vel"] += live
-        if len(sim_hist) >= 2:
-            window = (torch.stack([*sim_hist, sim]), torch.stack([*ref_hist, ref]))
-            acc["acc"] += acceleration_error(*window)[0] * live
-            acc["n_acc"] += live
-        sim_hist = [sim_hist[-1], sim]
-        ref_hist = [ref_hist[-1], ref]
-        if experts:
-            usage.scatter_add_(1, aux["active_experts"].long()[:, None], live[:, None])
-        for i, tr in traces.items():
-            if steps[i] >= t:
-                tr["mpjpe_g"].append(float(g[i]))
-                tr["experts"].append(int(aux["active_experts"][i]) if experts else 0)
-                tr["sim_pos"].append(sim[i].cpu())
-                tr["ref_pos"].append(ref[i].cpu())
-                tr["sim_quat"].append(env.art.body_quat[i].cpu().clone())
-                tr["ref_quat"].append(env.now.torch["quat"][i, 0].cpu().clone())
-    frames = steps.clamp_min(1).float()
-    out = []
-    for i, c in enumerate(chunk):
-        info_c = motions.clips[c]
-        f = float(frames[i])
-        share = (usage[i] / f).tolist() if experts else None
-        max_g = float(acc["max"][i])
-        trace = {}
-        if i in traces:
-            trace = {
-                k: (np.stack([x.numpy() for x in v]) if k.endswith(("pos", "quat")) else np.asarray(v))
-                for k, v in traces[i].items()
-            }
-        out.append(
-            ClipResult(
-                name=info_c.name,
-                dataset=info_c.dataset,
-                frames=int(steps[i]),
-                success=bool(max_g <= FAIL_MPJPE),
-                fell=bool(fell[i]),
-                max_mpjpe_g=max_g,
-                mpjpe_g=1000 * float(acc["g"][i]) / f,
-                mpjpe_l=1000 * float(acc["l"][i]) / f,
-                vel_error=1000 * float(acc["vel"][i]) / max(float(acc["n_vel"][i]), 1.0),
-                acc_error=1000 * float(acc["acc"][i]) / max(float(acc["n_acc"][i]), 1.0),
-                mean_joint_speed=float(frame_joint_speed(motions, c).mean()) * speed,
-                survived_frames=int(survived[i]),
-                expert_share=share,
-                trace=trace,
-            )
-        )
-    return out
+        sums.add(live, info, env.art.body_pos.clone(), env.now.torch["pos"][:, 0].clone(), route)
+        for trace in traces:
+            if steps[trace.i] >= t:
+                trace.add(env, route)
+    recorded = {trace.i: trace.arrays() for trace in traces}
+    return [clip_result(motions, c, speed, i, steps, sums, routes, recorded.get(i, {})) for i, c in enumerate(chunk)]
+
+
+def clip_result(
+    motions: MotionLibrary, c: int, speed: float, i: int, steps: torch.Tensor, sums: ChunkSums, routes: int, trace: dict
+) -> ClipResult:
+    """Env ``i``'s sums as clip ``c``'s result."""
+    info = motions.clips[c]
+    f = float(steps[i].clamp_min(1))
+    max_g = float(sums.max_g[i])
+    return ClipResult(
+        name=info.name,
+        dataset=info.dataset,
+        frames=int(steps[i]),
+        success=bool(max_g <= FAIL_MPJPE),
+        fell=bool(sums.fell[i]),
+        max_mpjpe_g=max_g,
+        mpjpe_g=1000 * float(sums.mpjpe_g[i]) / f,
+        mpjpe_l=1000 * float(sums.mpjpe_l[i]) / f,
+        vel_error=1000 * float(sums.vel[i]) / max(float(sums.vel_frames[i]), 1.0),
+        acc_error=1000 * float(sums.acc[i]) / max(float(sums.acc_frames[i]), 1.0),
+        mean_joint_speed=float(frame_joint_speed(motions, c).mean()) * speed,
+        survived_frames=int(sums.survived[i]),
+        expert_share=(sums.routes[i] / f).tolist() if routes else None,
+        trace=trace,
+    )

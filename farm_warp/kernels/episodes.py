@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import warp as wp
 
+from farm_warp.kernels.state import write_world
 from farm_warp.kernels.terrain import HeightGrid, terrain_height
 
 
@@ -12,6 +13,13 @@ def advance_time(env_speed: wp.array[float], dt: float, env_time: wp.array[float
     i = wp.tid()
     env_time[i] = env_time[i] + dt * env_speed[i]
     episode_step[i] = episode_step[i] + 1
+
+
+@wp.kernel
+def keep_actions(actions: wp.array2d[float], reset_mask: wp.array[wp.bool], previous: wp.array2d[float]):
+    """This step's actions as the next step's previous ones (zero where an episode starts anew)."""
+    i, j = wp.tid()
+    previous[i, j] = wp.where(reset_mask[i], 0.0, actions[i, j])
 
 
 @wp.kernel
@@ -142,17 +150,17 @@ def write_reset_state(
     origin_mode: int,
     grid: HeightGrid,
     height_offset: float,
+    root_com: wp.vec3,
+    coords_per_world: int,
+    dofs_per_world: int,
     env_origin: wp.array[wp.vec3],
-    root_pos: wp.array2d[float],
-    root_quat: wp.array2d[float],
-    root_lin_vel: wp.array2d[float],
-    root_ang_vel: wp.array2d[float],
-    dof_q: wp.array2d[float],
-    dof_qd: wp.array2d[float],
+    joint_q: wp.array[float],
+    joint_qd: wp.array[float],
 ):
-    """Reference state initialisation: the simulated state of masked envs := the reference's.
+    """Reference state initialisation: the simulated state of masked envs := the reference's,
+    written into the worlds' joint arrays.
 
-    ref_* is the (un-offset) reference at each env's start time. ``origin_mode``: the
+    ref_* is the reference at each env's start time in the clip's frame. ``origin_mode``: the
     episode stays where the clip is (ORIGIN_ZERO, flat ground), moves so the reference
     root starts at the env's anchor (ORIGIN_FROM_ANCHOR, rough terrain), or keeps its
     origin (ORIGIN_KEEP). The root is lifted by the terrain height under it, and by
@@ -168,16 +176,21 @@ def write_reset_state(
         origin = env_origin[i]
     env_origin[i] = origin
     p = ref_pos[i, 0, 0] + origin
-    q = ref_quat[i, 0, 0]
-    v = ref_lin_vel[i, 0, 0]
-    w = ref_ang_vel[i, 0, 0]
-    for j in range(3):
-        root_pos[i, j] = p[j]
-        root_lin_vel[i, j] = v[j]
-        root_ang_vel[i, j] = w[j]
-    root_pos[i, 2] = p[2] + terrain_height(grid, p[0], p[1]) + height_offset
-    for j in range(4):
-        root_quat[i, j] = q[j]
-    for j in range(dof_q.shape[1]):
-        dof_q[i, j] = ref_q[i, j]
-        dof_qd[i, j] = ref_qd[i, j]
+    p = wp.vec3(p[0], p[1], p[2] + terrain_height(grid, p[0], p[1]) + height_offset)
+    write_world(
+        i,
+        p,
+        ref_quat[i, 0, 0],
+        ref_lin_vel[i, 0, 0],
+        ref_ang_vel[i, 0, 0],
+        root_com,
+        coords_per_world,
+        dofs_per_world,
+        joint_q,
+        joint_qd,
+    )
+    c = i * coords_per_world
+    d = i * dofs_per_world
+    for j in range(ref_q.shape[1]):
+        joint_q[c + 7 + j] = ref_q[i, j]
+        joint_qd[d + 6 + j] = ref_qd[i, j]

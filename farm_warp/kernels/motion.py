@@ -42,6 +42,7 @@ def sample_reference(
     env_clip: wp.array[wp.int32],
     env_time: wp.array[float],
     env_speed: wp.array[float],
+    mask: wp.array[wp.bool],
     first_offset: int,
     dt: float,
     out_pos: wp.array3d[wp.vec3],
@@ -50,8 +51,11 @@ def sample_reference(
     out_ang_vel: wp.array3d[wp.vec3],
     out_time: wp.array2d[float],
 ):
-    """One thread per (env, frame k, body); out_* shaped (N, K, 24); out_time (N, K) is the clamped time."""
+    """One thread per (env, frame k, body), for the envs in ``mask``; out_* shaped (N, K, 24);
+    out_time (N, K) is the clamped time."""
     i, k, b = wp.tid()
+    if not mask[i]:
+        return
     c = env_clip[i]
     n = clip_frames[c]
     fps = clip_fps[c]
@@ -81,13 +85,16 @@ def sample_joints(
     env_clip: wp.array[wp.int32],
     env_time: wp.array[float],
     env_speed: wp.array[float],
+    mask: wp.array[wp.bool],
     lead: float,
     out_q: wp.array2d[float],
     out_qd: wp.array2d[float],
 ):
     """Hinge angles (lerp) and velocities (lerp x v) at each env's time t + lead * v (lead in
-    seconds of playback, clamped to the clip): one thread per (env, dof)."""
+    seconds of playback, clamped to the clip): one thread per (env, dof), for the envs in ``mask``."""
     i, j = wp.tid()
+    if not mask[i]:
+        return
     c = env_clip[i]
     n = clip_frames[c]
     fps = clip_fps[c]

@@ -1,8 +1,8 @@
 """PD control: policy actions to joint targets, and the joint torques that PD applies.
 
-Actions in [-1, 1] map to targets q* = offset + scale * a, with a per-world offset: a
-constant (absolute targets, MaskedMimic) or the reference pose of the step (residual
-targets, see ``reference_offset``). The torque is
+Actions in [-1, 1] map to targets q* = base + scale * a, where the base is a constant
+(absolute targets, MaskedMimic) or the reference pose of the step (residual targets, see
+``actions_to_targets``). The torque is
 tau = clamp(kp (q* - q) - kd qd, -limit, limit), evaluated at every physics substep.
 
 Two ways to apply it (``SimConfig.pd_mode``):
@@ -30,40 +30,36 @@ def finite_or_zero(x: float):
 @wp.kernel
 def actions_to_targets(
     actions: wp.array2d[float],
-    offset: wp.array2d[float],
+    offset: float,
     scale: wp.array[float],
+    residual: int,
+    ref_q: wp.array2d[float],
+    ref_qd: wp.array2d[float],
+    kp: wp.array[float],
+    kd: wp.array[float],
     coords_per_world: int,
     first_coord: int,
     joint_target_q: wp.array[float],
     joint_targets: wp.array2d[float],
     power: wp.array[float],
 ):
-    """targets = offset + scale * clamp(a, -1, 1); also zeroes the per-step power sum."""
+    """targets = base + scale * clamp(a, -1, 1), where base is ``offset`` or, with ``residual``,
+    q_ref + (kd / kp) qd_ref: with a = 0 the PD law kp (q* - q) - kd qd then becomes
+    kp (q_ref - q) + kd (qd_ref - qd), tracking the reference's joint velocity too instead of
+    braking every moving joint towards rest. Also zeroes the per-step power sum."""
     w, j = wp.tid()
+    base = offset
+    if residual != 0:
+        gain = float(0.0)
+        if kp[j] > 0.0:
+            gain = kd[j] / kp[j]
+        base = ref_q[w, j] + gain * ref_qd[w, j]
     a = wp.clamp(finite_or_zero(actions[w, j]), -1.0, 1.0)
-    q_star = offset[w, j] + scale[j] * a
+    q_star = base + scale[j] * a
     joint_targets[w, j] = q_star
     joint_target_q[w * coords_per_world + first_coord + j] = q_star
     if j == 0:
         power[w] = 0.0
-
-
-@wp.kernel
-def reference_offset(
-    ref_q: wp.array2d[float],
-    ref_qd: wp.array2d[float],
-    kp: wp.array[float],
-    kd: wp.array[float],
-    offset: wp.array2d[float],
-):
-    """Residual targets: offset = q_ref + (kd / kp) qd_ref, so that with a = 0 the PD law
-    kp (q* - q) - kd qd becomes kp (q_ref - q) + kd (qd_ref - qd): it tracks the reference's
-    joint velocity too, instead of braking every moving joint towards rest."""
-    w, j = wp.tid()
-    gain = float(0.0)
-    if kp[j] > 0.0:
-        gain = kd[j] / kp[j]
-    offset[w, j] = ref_q[w, j] + gain * ref_qd[w, j]
 
 
 @wp.func

@@ -62,12 +62,16 @@ def terrain_observation(
 def offset_reference(
     grid: HeightGrid,
     env_origin: wp.array[wp.vec3],
+    mask: wp.array[wp.bool],
     ref_pos: wp.array3d[wp.vec3],
 ):
-    """Move each env's reference frames by its origin and onto the terrain under the reference root.
+    """Move the reference frames of the envs in ``mask`` by their origins and onto the terrain
+    under the reference root.
 
     One thread per (env, frame) so that the root is read before any body moves."""
     i, k = wp.tid()
+    if not mask[i]:
+        return
     root = ref_pos[i, k, 0] + env_origin[i]
     shift = env_origin[i] + wp.vec3(0.0, 0.0, terrain_height(grid, root[0], root[1]))
     for b in range(ref_pos.shape[2]):

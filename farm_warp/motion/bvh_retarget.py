@@ -28,6 +28,7 @@ where that zero pose is no T-pose (LAFAN1's bones along local x), calibrates on 
 
 from __future__ import annotations
 
+import functools
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,10 +37,13 @@ import numpy as np
 import torch
 
 from farm_warp import skeleton as sk
+from farm_warp.motion import bvh, bvh_rigs, fk, pose_fit
+from farm_warp.motion import clip as clip_module
 from farm_warp.motion import rotations as rot
 from farm_warp.motion.bvh import BvhMotion, forward_kinematics, read_bvh, rest_pose
 from farm_warp.motion.bvh_rigs import RIGS, SkeletonMap, detect_rig, strip_namespace
 from farm_warp.motion.clip import FPS, Clip, MotionFileError, continuous_hinge_angles, make_clip, resample
+from farm_warp.motion.clip_cache import cached_clip, code_fingerprint
 from farm_warp.motion.fk import forward_kinematics as our_fk
 from farm_warp.motion.fk import lowest_point
 from farm_warp.motion.pose_fit import FitTargets, FitWeights, fit_pose
@@ -593,6 +597,17 @@ def retarget(path: str | Path, fit: FitWeights = FIT) -> Clip:
 
 
 # ---------------------------------------------------------------------------- calibration CLI
+@functools.lru_cache(maxsize=1)
+def fingerprint() -> str:
+    """The retargeting's cache key: the source of every module a BVH clip passes through."""
+    return code_fingerprint([bvh, bvh_rigs, sys.modules[__name__], pose_fit, clip_module, fk, rot, sk])
+
+
+def read_file(path: Path) -> Clip:
+    """A BVH file retargeted onto our humanoid, through the per-file cache."""
+    return cached_clip(path, "bvh", fingerprint(), retarget, path.stem)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = Parser(prog="python -m farm_warp.motion.bvh_retarget")
     sub = parser.add_subparsers(dest="command", required=True)

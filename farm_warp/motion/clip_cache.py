@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -18,11 +19,15 @@ from types import ModuleType
 import numpy as np
 
 from farm_warp.motion.clip import Clip, MotionFileError
-from farm_warp.motion.deepmimic import cache_dir
 from farm_warp.utils.io import atomic_path
 
 FORMAT = "farm_warp.clip_cache/1"
 ARRAYS = ("root_pos", "root_quat", "joint_q", "joint_qd", "body_pos", "body_quat", "body_lin_vel", "body_ang_vel")
+
+
+def cache_dir() -> Path:
+    """Where farm_warp keeps what it derives from motion files (``FARM_WARP_CACHE``)."""
+    return Path(os.environ.get("FARM_WARP_CACHE", Path.home() / ".cache" / "farm_warp"))
 
 
 def code_fingerprint(modules: list[ModuleType], extra: bytes = b"") -> str:

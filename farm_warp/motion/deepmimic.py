@@ -14,9 +14,10 @@ stays smooth. The rotation transfer of the source pose gives the starting point.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
-import os
+import sys
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,8 +27,11 @@ import torch
 
 from farm_warp import skeleton as sk
 from farm_warp.assets import asset_dir
+from farm_warp.motion import clip as clip_module
+from farm_warp.motion import fk
 from farm_warp.motion import rotations as rot
 from farm_warp.motion.clip import FPS, Clip, MotionFileError, check_finite, continuous_hinge_angles, make_clip, resample
+from farm_warp.motion.clip_cache import cache_dir, cached_clip, code_fingerprint
 from farm_warp.motion.fk import forward_kinematics, lowest_point
 
 DATA_DIR = asset_dir() / "deepmimic"
@@ -321,10 +325,6 @@ def retarget(path: Path, skel: SourceSkeleton | None = None, iterations: int = 4
 
 
 # ---------------------------------------------------------------------------- cache
-def cache_dir() -> Path:
-    return Path(os.environ.get("FARM_WARP_CACHE", Path.home() / ".cache" / "farm_warp"))
-
-
 def _fingerprint(names: tuple[str, ...]) -> str:
     h = hashlib.sha256(f"retarget-v{RETARGET_VERSION}".encode())
     for name in _CODE_FILES:  # any change to the retargeting code invalidates the cache
@@ -334,6 +334,34 @@ def _fingerprint(names: tuple[str, ...]) -> str:
     for name in names:
         h.update((DATA_DIR / f"humanoid3d_{name}.txt").read_bytes())
     return h.hexdigest()[:16]
+
+
+def is_clip_file(path: Path) -> bool:
+    """A ``.txt`` is taken for a DeepMimic clip when it holds a JSON object (a LICENSE.txt is not one)."""
+    try:
+        with open(path, "rb") as f:
+            return f.read(64).lstrip().startswith(b"{")
+    except OSError:
+        return True  # let the reader name the problem
+
+
+@functools.lru_cache(maxsize=1)
+def fingerprint() -> str:
+    """The retargeting's cache key: this code, the clip and FK modules, the URDF and RETARGET_VERSION."""
+    urdf = (DATA_DIR / "humanoid.urdf").read_bytes()
+    modules = [sys.modules[__name__], clip_module, fk, rot, sk]
+    return code_fingerprint(modules, urdf + str(RETARGET_VERSION).encode())
+
+
+def read_file(path: Path) -> Clip:
+    """A DeepMimic clip file retargeted onto our humanoid, through the per-file cache."""
+
+    def retargeted(p: Path) -> Clip:
+        c = retarget(p)
+        c.meta.pop("source_contacts", None)  # an array: the cache keeps JSON metadata only
+        return c
+
+    return cached_clip(path, "deepmimic", fingerprint(), retargeted, path.stem.removeprefix("humanoid3d_"))
 
 
 def default_library_path(names: tuple[str, ...] = CLIP_NAMES) -> Path:

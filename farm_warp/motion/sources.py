@@ -1,26 +1,21 @@
 """Where motions come from: ``--motions`` arguments resolved to one MotionLibrary.
 
 A spec is a motion library file (``.npz`` written by ``farm_warp.data import``), a motion
-file or a folder of them (imported on the fly): AMASS ``.npz``, BVH ``.bvh`` (retargeted,
-bvh_retarget.py) and DeepMimic ``.txt`` (retargeted, deepmimic.py), mixed as they come;
-or ``embedded`` (the retargeted DeepMimic clips, also the default when no spec is given).
-Each spec becomes one dataset, named after the file or folder, for per-dataset evaluation.
-Retargeted clips are cached per file (clip_cache.py), so a second load is fast.
+file or a folder of them (imported on the fly) in any registered format (formats.py: AMASS
+``.npz``, BVH ``.bvh``, DeepMimic ``.txt``), mixed as they come; or ``embedded`` (the
+retargeted DeepMimic clips, also the default when no spec is given). Each spec becomes one
+dataset, named after the file or folder, for per-dataset evaluation. Retargeted clips are
+cached per file (clip_cache.py), so a second load is fast.
 """
 
 from __future__ import annotations
 
-import functools
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from farm_warp import skeleton
-from farm_warp.motion import bvh, bvh_retarget, bvh_rigs, deepmimic, fk, pose_fit, rotations
-from farm_warp.motion import clip as clip_module
-from farm_warp.motion.amass import load_amass
 from farm_warp.motion.clip import Clip, MotionFileError
-from farm_warp.motion.clip_cache import cached_clip, code_fingerprint
+from farm_warp.motion.formats import format_of, formats_help, suffixes
 from farm_warp.motion.library import MotionLibrary
 from farm_warp.utils.progress import progress_bar
 from farm_warp.utils.threads import one_torch_thread
@@ -39,56 +34,19 @@ class ImportReport:
         return out
 
 
-MOTION_SUFFIXES = (".npz", ".bvh", ".txt")
-
-
-def is_deepmimic_text(path: Path) -> bool:
-    """A ``.txt`` is taken for a DeepMimic clip when it holds a JSON object (a LICENSE.txt is not one)."""
-    try:
-        with open(path, "rb") as f:
-            return f.read(64).lstrip().startswith(b"{")
-    except OSError:
-        return True  # let the importer name the problem
-
-
 def find_motion_files(path: Path) -> list[Path]:
-    """The motion files of a folder (recursively): AMASS .npz, .bvh and DeepMimic .txt; a file as given."""
+    """The motion files of a folder (recursively), of every registered format; a file as given."""
     if not path.is_dir():
         return [path]
-    found = (p for p in path.rglob("*") if p.is_file() and p.suffix.lower() in MOTION_SUFFIXES)
-    return sorted(p for p in found if p.suffix.lower() != ".txt" or is_deepmimic_text(p))
-
-
-@functools.lru_cache(maxsize=1)
-def bvh_fingerprint() -> str:
-    return code_fingerprint([bvh, bvh_rigs, bvh_retarget, pose_fit, clip_module, fk, rotations, skeleton])
-
-
-@functools.lru_cache(maxsize=1)
-def deepmimic_fingerprint() -> str:
-    urdf = (deepmimic.DATA_DIR / "humanoid.urdf").read_bytes()
-    return code_fingerprint(
-        [deepmimic, clip_module, fk, rotations, skeleton], urdf + str(deepmimic.RETARGET_VERSION).encode()
-    )
-
-
-def _deepmimic_clip(path: Path) -> Clip:
-    c = deepmimic.retarget(path)
-    c.meta.pop("source_contacts", None)  # an array: the cache keeps JSON metadata only
-    return c
+    return sorted(p for p in path.rglob("*") if p.is_file() and format_of(p) is not None)
 
 
 def load_motion_file(path: Path) -> Clip:
-    """One motion file as a clip on our humanoid, by its suffix; retargeted ones through the cache."""
-    suffix = path.suffix.lower()
-    if suffix == ".npz":
-        return load_amass(path)
-    if suffix == ".bvh":
-        return cached_clip(path, "bvh", bvh_fingerprint(), bvh_retarget.retarget, path.stem)
-    if suffix == ".txt":
-        name = path.stem.removeprefix("humanoid3d_")
-        return cached_clip(path, "deepmimic", deepmimic_fingerprint(), _deepmimic_clip, name)
-    raise MotionFileError(path, f"unsupported file type {path.suffix!r} (expected {', '.join(MOTION_SUFFIXES)})")
+    """One motion file as a clip on our humanoid, by its format (retargeted ones through the cache)."""
+    fmt = format_of(path)
+    if fmt is None:
+        raise MotionFileError(path, f"unsupported file type {path.suffix!r} (expected {', '.join(suffixes())})")
+    return fmt.read(path)
 
 
 def import_motions(paths: list[Path], dataset: str | None = None, progress: bool = True) -> ImportReport:
@@ -122,14 +80,14 @@ def load_spec(spec: str, device: str = "cpu", progress: bool = True) -> MotionLi
     if not path.exists():
         raise MotionFileError(
             path,
-            f"no such file or folder (use a motion library .npz, motion files or a folder of them: AMASS .npz, "
-            f".bvh, DeepMimic .txt; or '{EMBEDDED}')",
+            f"no such file or folder (use a motion library .npz, motion files or a folder of them: {formats_help()}; "
+            f"or '{EMBEDDED}')",
         )
     if path.is_file() and MotionLibrary.is_library_file(path):
         return MotionLibrary.load(path, device=device)
     files = find_motion_files(path)
     if not files:
-        raise MotionFileError(path, "contains no .npz motion files (nor .bvh or DeepMimic .txt)")
+        raise MotionFileError(path, f"contains no motion files ({formats_help()})")
     report = import_motions(files, dataset=path.stem if path.is_file() else path.name, progress=progress)
     for p, why in report.skipped:
         print(f"warning: skipped {p}: {why}", file=sys.stderr)

@@ -1,4 +1,4 @@
-"""Actor (FC tracker or residual MoE) + critic + observation and value normalisers."""
+"""Actor (of the config's policy kind) + critic + observation and value normalisers."""
 
 from __future__ import annotations
 
@@ -8,25 +8,25 @@ import torch
 from torch import nn
 
 from farm_warp.policy.config import PolicyConfig
+from farm_warp.policy.kinds import Actor, build_actor
 from farm_warp.policy.layers import Normalizers, RunningNorm, mlp
-from farm_warp.policy.moe import ResidualMoETracker, check_keys, load_strict
-from farm_warp.policy.tracker import FCTracker
 
 OBS_KEYS = ("self", "targets", "terrain")
 
 
 class ActorCritic(nn.Module):
-    """``obs_shapes``: {"self": (358,), "targets": (K, 433), "terrain": (P*P,)}."""
+    """``obs_shapes``: {"self": (358,), "targets": (K, 433), "terrain": (P*P,)}; the actor is
+    ``cfg.kind``'s (policy/kinds.py)."""
 
-    actor: FCTracker | ResidualMoETracker
+    actor: Actor
     log_std: torch.Tensor
 
-    def __init__(self, cfg: PolicyConfig, obs_shapes: dict[str, tuple[int, ...]], action_dim: int, moe: bool = False):
+    def __init__(self, cfg: PolicyConfig, obs_shapes: dict[str, tuple[int, ...]], action_dim: int):
         super().__init__()
         cfg.validate()
         self.cfg = cfg
         self.obs_shapes = {k: tuple(obs_shapes[k]) for k in OBS_KEYS}
-        k, target_dim = self.obs_shapes["targets"]
+        _, target_dim = self.obs_shapes["targets"]
         self.obs_norm = Normalizers(
             {
                 "self": RunningNorm(self.obs_shapes["self"]),
@@ -34,13 +34,11 @@ class ActorCritic(nn.Module):
                 "terrain": RunningNorm(self.obs_shapes["terrain"]),
             }
         )
-        base = FCTracker(cfg, self.obs_shapes["self"][0], target_dim, k, self.obs_shapes["terrain"][0], action_dim)
-        self.actor = ResidualMoETracker(cfg, base) if moe else base
+        self.actor = build_actor(cfg, self.obs_shapes, action_dim)
         flat = sum(math.prod(s) for s in self.obs_shapes.values())
         self.critic = mlp(flat, cfg.critic_hidden, 1)
         self.value_norm = RunningNorm(())
         self.register_buffer("log_std", torch.full((action_dim,), cfg.log_std))
-        self.is_moe = moe
 
     # ------------------------------------------------------------------ inference
     def normalize(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
@@ -63,7 +61,7 @@ class ActorCritic(nn.Module):
 
     @torch.no_grad()
     def act(self, obs: dict[str, torch.Tensor], deterministic: bool = False, generator: torch.Generator | None = None):
-        """Actions, their log-probabilities, normalised values and the actor's extras (router outputs)."""
+        """Actions, their log-probabilities, normalised values and the actor's extras (``aux``)."""
         norm = self.normalize(obs)
         mean, aux = self.actor_mean(norm)
         mean = mean.float()
@@ -78,28 +76,3 @@ class ActorCritic(nn.Module):
     # ------------------------------------------------------------------ training
     def trainable_actor_parameters(self) -> list[nn.Parameter]:
         return [p for p in self.actor.parameters() if p.requires_grad]
-
-    def freeze_base(self) -> None:
-        """FARM fine-tuning: the base's input MLPs and transformer stay fixed; its output MLP,
-        the experts and the router learn. The observation statistics stay the base's."""
-        if not isinstance(self.actor, ResidualMoETracker):
-            raise ValueError("freeze_base applies to a MoE policy")
-        base = self.actor.base
-        for module in (base.tokenizer, base.transformer):
-            for p in module.parameters():
-                p.requires_grad_(False)
-
-    def load_base(self, state: dict[str, torch.Tensor]) -> None:
-        """Load a base (non-MoE) policy's weights strictly: every key must match, or the error
-        names the missing, unexpected and mis-shaped ones. A MoE policy takes them as its
-        ``actor.base`` and copies the base transformer into its experts."""
-        if not isinstance(self.actor, ResidualMoETracker):
-            load_strict(self, state, "the base checkpoint")
-            return
-        mapped = {("actor.base." + k[len("actor.") :] if k.startswith("actor.") else k): v for k, v in state.items()}
-        own = self.state_dict()
-        base_part = {k: v for k, v in own.items() if not k.startswith(("actor.experts.", "actor.router."))}
-        check_keys(base_part, mapped, "the base checkpoint")
-        own.update(mapped)
-        self.load_state_dict(own, strict=True)
-        self.actor.refresh_experts()

@@ -21,18 +21,30 @@ MoEVariant = Literal["res_moe", "fa_only", "no_sar", "top1", "top2", "full_moe"]
 #           expert per forward and a new row count every minibatch
 MoEExecution = Literal["gather", "dense"]
 
+# The policy kinds PolicyConfig.kind names: an Actor subclass (policy/kinds.py) or "module:Class".
+POLICY_KINDS: dict[str, object] = {}
+
+
+def register_policy_kind(name: str, target: object) -> None:
+    """Make ``name`` a value of ``PolicyConfig.kind``: ``target`` is the Actor subclass or "module:Class"."""
+    if not name.isidentifier():
+        raise ValueError(f"policy kind {name!r} must be an identifier")
+    POLICY_KINDS[name] = target
+
+
+register_policy_kind("tracker", "farm_warp.policy.tracker:FCTracker")
+register_policy_kind("residual_moe", "farm_warp.policy.moe:ResidualMoETracker")
+
 
 @dataclass
 class MoEConfig:
+    """The residual_moe kind's options (and the variant a FARM run trains, fa_only included)."""
+
     variant: MoEVariant = "res_moe"
     num_experts: int = 2
     router_hidden: int = 256
     lambda_speed: float = 1.0  # weight of the router's cross-entropy on speed tertiles
     execution: MoEExecution = "dense"
-
-    @property
-    def uses_moe(self) -> bool:
-        return self.variant != "fa_only"
 
     @property
     def uses_sar(self) -> bool:
@@ -45,8 +57,11 @@ class MoEConfig:
 
 @dataclass
 class PolicyConfig:
-    """The MaskedMimic FC tracker: tokens -> transformer encoder -> token 0 -> output MLP."""
+    """The policy: its kind (policy/kinds.py: "tracker", the MaskedMimic FC tracker, tokens ->
+    transformer encoder -> token 0 -> output MLP; "residual_moe", FARM's experts on top of it,
+    set by ``moe``) and the tracker's sizes, which every kind here builds on."""
 
+    kind: str = "tracker"
     token_dim: int = 512
     encoder_hidden: tuple[int, ...] = (256, 256)  # self and target MLPs: obs -> 256 -> 256 -> token
     terrain_hidden: tuple[int, ...] = (256, 256)  # FARM: two hidden layers of 256
@@ -62,6 +77,8 @@ class PolicyConfig:
     moe: MoEConfig = field(default_factory=MoEConfig)
 
     def validate(self) -> None:
+        if self.kind not in POLICY_KINDS:
+            raise ValueError(f"PolicyConfig.kind must be one of {', '.join(POLICY_KINDS)}, got {self.kind!r}")
         if self.token_dim % self.heads:
             raise ValueError(f"token_dim {self.token_dim} must be divisible by heads {self.heads}")
         if self.head_init_scale < 0:

@@ -16,11 +16,11 @@ import warnings
 from pathlib import Path
 
 import torch
+from torch import nn
 
 from farm_warp import skeleton as sk
 from farm_warp.policy.actor_critic import ActorCritic
 from farm_warp.policy.config import PolicyConfig
-from farm_warp.policy.moe import load_strict
 from farm_warp.utils.configs import from_dict
 from farm_warp.utils.io import atomic_path
 
@@ -30,6 +30,36 @@ FORMAT = "farm_warp.checkpoint/1"
 class CheckpointError(ValueError):
     def __init__(self, path: str | Path, problem: str):
         super().__init__(f"{path}: {problem}")
+
+
+class BaseWeightsError(ValueError):
+    pass
+
+
+def check_keys(own: dict[str, torch.Tensor], state: dict[str, torch.Tensor], what: str) -> None:
+    """Raise naming every missing, unexpected or mis-shaped key of ``state`` against ``own``."""
+    missing = sorted(set(own) - set(state))
+    unexpected = sorted(set(state) - set(own))
+    shapes = sorted(k for k in set(own) & set(state) if tuple(own[k].shape) != tuple(state[k].shape))
+    if not (missing or unexpected or shapes):
+        return
+    parts = []
+    if missing:
+        parts.append(f"missing keys {missing[:12]}{' ...' if len(missing) > 12 else ''}")
+    if unexpected:
+        parts.append(f"unexpected keys {unexpected[:12]}{' ...' if len(unexpected) > 12 else ''}")
+    if shapes:
+        parts.append(
+            "shape mismatches "
+            + ", ".join(f"{k}: {tuple(state[k].shape)} vs {tuple(own[k].shape)}" for k in shapes[:6])
+        )
+    raise BaseWeightsError(f"{what} does not match the model: " + "; ".join(parts))
+
+
+def load_strict(module: nn.Module, state: dict[str, torch.Tensor], what: str) -> None:
+    """load_state_dict that names every missing, unexpected or mis-shaped key."""
+    check_keys(module.state_dict(), state, what)
+    module.load_state_dict(state, strict=True)
 
 
 def save_checkpoint(path: str | Path, payload: dict) -> Path:
@@ -54,13 +84,23 @@ def load_checkpoint(path: str | Path) -> dict:
     if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
         got = ckpt.get("format") if isinstance(ckpt, dict) else type(ckpt).__name__
         raise CheckpointError(path, f"not a farm_warp checkpoint (format {got!r}, expected {FORMAT!r})")
-    for key in ("config", "policy", "obs_shapes", "is_moe"):
+    for key in ("config", "policy", "obs_shapes"):
         if key not in ckpt:
             raise CheckpointError(path, f"incomplete checkpoint: no '{key}'")
+    _name_policy_kind(ckpt)
     if "critic_file" in ckpt:
         _join_critic(ckpt, path)
     ckpt["path"] = str(path)
     return ckpt
+
+
+def _name_policy_kind(ckpt: dict) -> None:
+    """A checkpoint written before policy kinds (an ``is_moe`` flag; the shipped base_fast.pt
+    among them) names its kind as today's do, in its policy config."""
+    legacy = ckpt.pop("is_moe", None)
+    policy = ckpt["config"].get("policy") if isinstance(ckpt["config"], dict) else None
+    if isinstance(policy, dict) and "kind" not in policy:
+        policy["kind"] = "residual_moe" if legacy else "tracker"
 
 
 def critic_path(path: str | Path) -> Path:
@@ -121,12 +161,34 @@ def policy_config(ckpt: dict) -> PolicyConfig:
         ) from None
 
 
+def policy_kind(ckpt: dict) -> str:
+    return policy_config(ckpt).kind
+
+
 def policy_from_checkpoint(ckpt: dict, device: str | torch.device) -> ActorCritic:
     """Rebuild the ActorCritic the checkpoint was trained with and load its weights strictly."""
     shapes = {k: tuple(v) for k, v in ckpt["obs_shapes"].items()}
-    policy = ActorCritic(policy_config(ckpt), shapes, ckpt.get("action_dim", sk.NUM_DOFS), moe=bool(ckpt["is_moe"]))
+    policy = ActorCritic(policy_config(ckpt), shapes, ckpt.get("action_dim", sk.NUM_DOFS))
     load_policy_weights(policy, ckpt)
     return policy.to(device)
+
+
+def load_base_weights(policy: ActorCritic, state: dict[str, torch.Tensor], what: str = "the base checkpoint") -> None:
+    """A base policy's weights as the start of fine-tuning ``policy``, strictly: its actor into
+    the kind's ``base_module()``, its critic and normalisers as they are; the kind's own new
+    parts (FARM's experts and router) keep their initial weights. Raises BaseWeightsError naming
+    every missing, unexpected or mis-shaped key."""
+    module = policy.actor.base_module()
+    prefix = next(f"{name}." for name, m in policy.named_modules() if m is module)
+    base_actor = {prefix + k[len("actor.") :]: v for k, v in state.items() if k.startswith("actor.")}
+    rest = {k: v for k, v in state.items() if not k.startswith("actor.")}
+    own = policy.state_dict()
+    expected = {k: v for k, v in own.items() if k.startswith(prefix) or not k.startswith("actor.")}
+    check_keys(expected, {**base_actor, **rest}, what)
+    own.update(base_actor)
+    own.update(rest)
+    policy.load_state_dict(own, strict=True)
+    policy.actor.after_base_loaded()
 
 
 def load_policy_weights(policy: ActorCritic, ckpt: dict, hint: str = "") -> None:
@@ -143,7 +205,6 @@ WEIGHTS_KEYS = (
     "config",
     "obs_shapes",
     "action_dim",
-    "is_moe",
     "motion_specs",
     "motion_manifest",
     "iteration",
@@ -241,9 +302,9 @@ def average_checkpoints(ckpts: list[dict]) -> dict:
     ref_where = latest.get("path", "checkpoint")
     for c in ckpts:
         where = c.get("path", "checkpoint")
-        if bool(c["is_moe"]) != bool(latest["is_moe"]):
+        if policy_kind(c) != policy_kind(latest):
             raise CheckpointError(
-                where, f"{'a MoE' if c['is_moe'] else 'a base'} policy cannot be averaged with {ref_where}'s"
+                where, f"a {policy_kind(c)} policy cannot be averaged with {ref_where}'s ({policy_kind(latest)})"
             )
         if c["config"].get("policy") != latest["config"].get("policy"):
             raise CheckpointError(

@@ -15,9 +15,11 @@ import copy
 from typing import cast
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from farm_warp.policy.config import MoEConfig, PolicyConfig
+from farm_warp.policy.kinds import Actor, ObsShapes
 from farm_warp.policy.layers import mlp
 from farm_warp.policy.tracker import FCTracker
 
@@ -59,6 +61,11 @@ ASSIGNMENTS = {
 }
 
 
+def router_loss(logits: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+    """Speed-aware router: cross-entropy of the router's logits against the speed labels."""
+    return F.cross_entropy(logits.float(), labels)
+
+
 def speed_labels(speed: torch.Tensor, num_classes: int) -> torch.Tensor:
     """SAR labels: sort the minibatch by reference speed and split it into equal groups 0..C-1."""
     n = speed.shape[0]
@@ -79,19 +86,48 @@ class Expert(nn.Module):
         return self.proj(self.transformer(tokens)[:, 0])
 
 
-class ResidualMoETracker(nn.Module):
-    def __init__(self, cfg: PolicyConfig, base: FCTracker):
+class ResidualMoETracker(Actor):
+    """FARM's policy (kind "residual_moe"), fine-tuned from a base tracker: the base's
+    tokenizer and transformer stay frozen where the variant says so (MoEConfig.freezes_base)."""
+
+    outputs = ("actions", "active_experts")
+    aux_stats = ("router_loss", "router_accuracy")
+    base_kind = "tracker"
+    route_name = "moe/experts"  # logged as moe/experts_<k>: the share of rows with k active experts
+
+    def __init__(self, cfg: PolicyConfig, obs_shapes: ObsShapes, action_dim: int):
         super().__init__()
         moe: MoEConfig = cfg.moe
         if moe.variant not in ASSIGNMENTS:
-            raise ValueError(f"MoE variant {moe.variant!r} has no expert assignment")
+            raise ValueError(
+                f"MoE variant {moe.variant!r} has no experts: it fine-tunes the base tracker itself "
+                "(PolicyConfig.kind 'tracker')"
+            )
         self.variant = moe.variant
         self.num_experts = moe.num_experts
-        self.base = base
+        self.routes = moe.num_experts + 1  # 0, 1, ..., E active experts
+        self.lambda_speed = moe.lambda_speed if moe.uses_sar else 0.0
+        self.base = base = FCTracker(cfg, obs_shapes, action_dim)
         self.experts = nn.ModuleList(Expert(base, cfg.token_dim) for _ in range(moe.num_experts))
         self.router = mlp(2 * cfg.token_dim, (moe.router_hidden,), moe.num_experts + 1)
         self.assign = ASSIGNMENTS[moe.variant]
         self.execution = moe.execution
+        if moe.freezes_base:  # the base's input MLPs and transformer stay; its output MLP learns
+            for module in (base.tokenizer, base.transformer):
+                for p in module.parameters():
+                    p.requires_grad_(False)
+
+    @classmethod
+    def dynamic_shapes(cls, cfg: PolicyConfig) -> str | None:
+        if cfg.moe.execution == "gather":
+            return "gathered experts run on new row counts every minibatch: use policy.moe.execution=dense"
+        return None
+
+    def base_module(self) -> nn.Module:
+        return self.base
+
+    def after_base_loaded(self) -> None:
+        self.refresh_experts()
 
     def refresh_experts(self) -> None:
         """Copy the base transformer into every expert (after loading base weights)."""
@@ -120,32 +156,18 @@ class ResidualMoETracker(nn.Module):
         mean, aux = self.base.decode(z + delta)
         return mean, {**aux, "router_logits": logits, "active_experts": active.sum(-1)}
 
+    def auxiliary_loss(self, aux: dict, ref_body_speed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The speed-aware router's cross-entropy against the minibatch's speed tertiles, weighted
+        by lambda_speed (0 for variants without SAR, whose router learns from the actor loss alone)."""
+        logits = aux["router_logits"]
+        labels = speed_labels(ref_body_speed, logits.shape[-1])
+        loss = router_loss(logits, labels)
+        accuracy = (logits.argmax(-1) == labels).float().mean()
+        return self.lambda_speed * loss, torch.stack([loss, accuracy]).detach()
 
-class BaseWeightsError(ValueError):
-    pass
+    def route(self, aux: dict) -> torch.Tensor:
+        return aux["active_experts"].long()
 
-
-def check_keys(own: dict[str, torch.Tensor], state: dict[str, torch.Tensor], what: str) -> None:
-    """Raise naming every missing, unexpected or mis-shaped key of ``state`` against ``own``."""
-    missing = sorted(set(own) - set(state))
-    unexpected = sorted(set(state) - set(own))
-    shapes = sorted(k for k in set(own) & set(state) if tuple(own[k].shape) != tuple(state[k].shape))
-    if not (missing or unexpected or shapes):
-        return
-    parts = []
-    if missing:
-        parts.append(f"missing keys {missing[:12]}{' ...' if len(missing) > 12 else ''}")
-    if unexpected:
-        parts.append(f"unexpected keys {unexpected[:12]}{' ...' if len(unexpected) > 12 else ''}")
-    if shapes:
-        parts.append(
-            "shape mismatches "
-            + ", ".join(f"{k}: {tuple(state[k].shape)} vs {tuple(own[k].shape)}" for k in shapes[:6])
-        )
-    raise BaseWeightsError(f"{what} does not match the model: " + "; ".join(parts))
-
-
-def load_strict(module: nn.Module, state: dict[str, torch.Tensor], what: str) -> None:
-    """load_state_dict that names every missing, unexpected or mis-shaped key."""
-    check_keys(module.state_dict(), state, what)
-    module.load_state_dict(state, strict=True)
+    def deployed(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, ...]:
+        mean, aux = self(obs, dense=True)
+        return mean, aux["active_experts"].long()

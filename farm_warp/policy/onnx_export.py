@@ -22,10 +22,6 @@ from farm_warp.utils.io import atomic_path
 OPSET = 18
 
 
-def output_names(is_moe: bool) -> list[str]:
-    return ["actions", "active_experts"] if is_moe else ["actions"]
-
-
 def export_onnx(policy: ActorCritic, path: str | Path, metadata: dict) -> Path:
     try:
         import onnx
@@ -38,7 +34,7 @@ def export_onnx(policy: ActorCritic, path: str | Path, metadata: dict) -> Path:
         torch.zeros(2, k, target_dim),
         torch.zeros(2, *policy.obs_shapes["terrain"]),
     )
-    outputs = output_names(policy.is_moe)
+    outputs = list(actor.outputs)
     path = Path(path)
     with atomic_path(path, suffix=".onnx") as tmp, warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the exporter's notes on tracing; the test checks the numbers
@@ -59,13 +55,15 @@ def export_onnx(policy: ActorCritic, path: str | Path, metadata: dict) -> Path:
     return path
 
 
-def deployment_metadata(cfg, obs_shapes: dict, is_moe: bool) -> dict:
-    """The action mapping and the observation layout of a checkpoint's config (TrainConfig)."""
+def deployment_metadata(cfg, obs_shapes: dict, outputs: tuple[str, ...]) -> dict:
+    """The action mapping, the observation layout and the outputs (the kind's ``Actor.outputs``)
+    of a checkpoint's config (TrainConfig)."""
     dofs = sk.dof_arrays()
     return {
         "format": "farm_warp.onnx/1",
         "inputs": {k: [None, *obs_shapes[k]] for k in OBS_KEYS},
-        "outputs": output_names(is_moe),
+        "policy_kind": cfg.policy.kind,
+        "outputs": list(outputs),
         "control_hz": cfg.env.sim.control_hz,
         "residual_actions": cfg.env.residual_actions,
         "action_scale": cfg.env.sim.action_scale,

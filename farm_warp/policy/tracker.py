@@ -13,6 +13,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from farm_warp.policy.config import PolicyConfig
+from farm_warp.policy.kinds import Actor, ObsShapes
 from farm_warp.policy.layers import mlp
 
 
@@ -70,14 +71,16 @@ class Transformer(nn.Module):
         return tokens
 
 
-class FCTracker(nn.Module):
-    """Base policy: obs -> action means in [-1, 1]."""
+class FCTracker(Actor):
+    """The base policy (kind "tracker"): obs -> action means in [-1, 1]. Fine-tuned from a base of
+    its own kind (FARM's fa_only ablation)."""
 
-    def __init__(
-        self, cfg: PolicyConfig, self_dim: int, target_dim: int, num_targets: int, terrain_dim: int, action_dim: int
-    ):
+    base_kind = "tracker"
+
+    def __init__(self, cfg: PolicyConfig, obs_shapes: ObsShapes, action_dim: int):
         super().__init__()
-        self.tokenizer = Tokenizer(cfg, self_dim, target_dim, num_targets, terrain_dim)
+        num_targets, target_dim = obs_shapes["targets"]
+        self.tokenizer = Tokenizer(cfg, obs_shapes["self"][0], target_dim, num_targets, obs_shapes["terrain"][0])
         self.transformer = Transformer(cfg)
         self.head = mlp(cfg.token_dim, cfg.output_hidden, action_dim)
         if cfg.head_init_scale != 1.0:
@@ -100,3 +103,6 @@ class FCTracker(nn.Module):
     def forward(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
         _, z = self.encode(obs)
         return self.decode(z)
+
+    def base_module(self) -> nn.Module:
+        return self

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import torch
-import torch.nn.functional as F
 
 
 def bootstrap_truncations(rewards: torch.Tensor, values: torch.Tensor, truncated: torch.Tensor, gamma: float):
@@ -52,11 +51,6 @@ def value_loss(values: torch.Tensor, old_values: torch.Tensor, returns: torch.Te
     """Clipped value loss: 0.5 * mean(max((v - R)^2, (v_old + clip(v - v_old) - R)^2))."""
     clipped = old_values + (values - old_values).clamp(-clip, clip)
     return 0.5 * torch.max((values - returns).pow(2), (clipped - returns).pow(2)).mean()
-
-
-def router_loss(logits: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
-    """Speed-aware router: cross-entropy of the router's logits against the speed labels."""
-    return F.cross_entropy(logits.float(), labels)
 
 
 def bounds_loss(pre_tanh: torch.Tensor, bound: float = 1.0) -> torch.Tensor:

@@ -1,37 +1,21 @@
-"""PPO update for the ActorCritic, with FARM's router loss in the actor objective."""
+"""PPO update for the ActorCritic, with the actor's own auxiliary loss (FARM: the router's) in
+the actor objective."""
 
 from __future__ import annotations
 
 import contextlib
 import math
 import warnings
-from dataclasses import dataclass
 
 import torch
 
 from farm_warp.policy.actor_critic import ActorCritic
-from farm_warp.policy.moe import speed_labels
 from farm_warp.ppo import losses
 from farm_warp.ppo.config import PPOConfig
 from farm_warp.ppo.storage import RolloutStorage
 from farm_warp.utils.distributed import SINGLE, Dist
 
-
-@dataclass
-class UpdateStats:
-    actor_loss: float
-    critic_loss: float
-    router_loss: float
-    router_accuracy: float
-    clip_fraction: float
-    approx_kl: float
-    advantage_std: float
-
-    def as_dict(self) -> dict[str, float]:
-        return dict(self.__dict__)
-
-
-STEP_STATS = ("actor_loss", "critic_loss", "router_loss", "router_accuracy", "clip_fraction", "approx_kl")
+STEP_STATS = ("actor_loss", "critic_loss", "clip_fraction", "approx_kl")  # then the actor's aux_stats
 
 
 class PPO:
@@ -40,15 +24,17 @@ class PPO:
         policy: ActorCritic,
         cfg: PPOConfig,
         generator: torch.Generator,
-        lambda_speed: float = 0.0,
         dist: Dist = SINGLE,
     ):
         cfg.validate()
+        problem = type(policy.actor).dynamic_shapes(policy.cfg) if cfg.compile else None
+        if problem:
+            raise ValueError(f"ppo.compile needs a policy with static shapes: {problem}")
         self.dist = dist  # data-parallel: gradients and batch statistics are averaged over ranks
         self.policy = policy
         self.cfg = cfg
         self.generator = generator
-        self.lambda_speed = lambda_speed  # > 0 only for MoE variants with a speed-aware router
+        self.stat_names = (*STEP_STATS, *policy.actor.aux_stats)
         self.actor_params = policy.trainable_actor_parameters()
         self.critic_params = list(policy.critic.parameters())
         if policy.log_std.device.type == "cuda":
@@ -75,13 +61,16 @@ class PPO:
         rewards = losses.bootstrap_truncations(storage.rewards, storage.values, storage.truncated, self.cfg.gamma)
         return losses.gae(rewards, storage.values, storage.dones, last_values, self.cfg.gamma, self.cfg.lam)
 
-    def update(self, storage: RolloutStorage, last_values: torch.Tensor) -> UpdateStats:
-        """last_values: raw value estimates of the observations after the rollout."""
+    def update(self, storage: RolloutStorage, last_values: torch.Tensor) -> dict[str, float]:
+        """last_values: raw value estimates of the observations after the rollout. Returns the
+        update's means of ``stat_names`` and the raw advantages' standard deviation."""
         cfg = self.cfg
         batch, advantage_std = self.prepare(storage, last_values)
         total = batch["adv"].shape[0]
         size = self.minibatch_size(total)
-        sums = torch.zeros(len(STEP_STATS), dtype=torch.float64, device=batch["adv"].device)  # no syncs in the loop
+        sums = torch.zeros(
+            len(self.stat_names), dtype=torch.float64, device=batch["adv"].device
+        )  # no syncs in the loop
         count = 0
         for _ in range(cfg.epochs):
             order = torch.randperm(total, device=batch["adv"].device, generator=self.generator)
@@ -89,14 +78,14 @@ class PPO:
                 sums += self.step(batch, order[start : start + size])
                 count += 1
         means = self.dist.all_reduce_sum(sums / count) / self.dist.world_size
-        stats = dict(zip(STEP_STATS, means.tolist(), strict=True))  # the update's one host sync
+        stats = dict(zip(self.stat_names, means.tolist(), strict=True))  # the update's one host sync
         bad = [k for k, v in stats.items() if not math.isfinite(v)]
         if bad:  # raised before the caller saves the weights these steps made non-finite
             raise FloatingPointError(
                 f"the PPO update's {', '.join(bad)} are not finite: NaN or inf in the "
                 "networks, their inputs or the advantages"
             )
-        return UpdateStats(**stats, advantage_std=float(advantage_std))
+        return {**stats, "advantage_std": float(advantage_std)}
 
     def minibatch_size(self, total: int) -> int:
         """Samples per gradient step: the rollout's ``total`` split into ``cfg.minibatches``."""
@@ -119,8 +108,8 @@ class PPO:
         return batch, advantages.std()
 
     def step(self, batch: dict, idx: torch.Tensor) -> torch.Tensor:
-        """One gradient step on the samples ``idx`` of ``batch``; its statistics (STEP_STATS) as a
-        device tensor, so that the update loop never waits for the GPU."""
+        """One gradient step on the samples ``idx`` of ``batch``; its statistics (``stat_names``)
+        as a device tensor, so that the update loop never waits for the GPU."""
         cfg = self.cfg
         total_loss, stats = self._loss(*self.minibatch(batch, idx))
         self.actor_opt.zero_grad(set_to_none=True)
@@ -149,8 +138,9 @@ class PPO:
         ret_n: torch.Tensor,
         speed: torch.Tensor,
     ):
-        """The loss of one minibatch (actor + lambda_speed router + critic) and its STEP_STATS, from
-        the raw observations through both networks: the part of a step ``cfg.compile`` compiles."""
+        """The loss of one minibatch (actor + the actor's auxiliary loss + critic) and its
+        ``stat_names``, from the raw observations through both networks: the part of a step
+        ``cfg.compile`` compiles."""
         cfg, policy = self.cfg, self.policy
         norm = policy.normalize(obs)
         with self.autocast():  # the losses in the samples' precision, whatever the networks ran in
@@ -158,19 +148,13 @@ class PPO:
             value = policy.value(norm).to(adv.dtype)
         logp = policy.distribution(mean.to(adv.dtype)).log_prob(actions).sum(-1)
         actor_loss, clip_frac = losses.surrogate_loss(logp, old_logp, adv, cfg.clip)
-        r_loss = torch.zeros((), device=adv.device)
-        r_acc = torch.zeros((), device=adv.device)
-        if "router_logits" in aux:
-            logits = aux["router_logits"]
-            labels = speed_labels(speed, logits.shape[-1])
-            r_loss = losses.router_loss(logits, labels)
-            r_acc = (logits.argmax(-1) == labels).float().mean()
+        aux_loss, aux_stats = policy.actor.auxiliary_loss(aux, speed)
         if cfg.bounds_loss_coef > 0:
             actor_loss = actor_loss + cfg.bounds_loss_coef * losses.bounds_loss(aux["pre_tanh"])
         c_loss = losses.value_loss(value, old_v_n, ret_n, cfg.value_clip)
         kl = (old_logp - logp).mean()
-        stats = torch.stack([actor_loss, c_loss, r_loss, r_acc, clip_frac, kl]).detach()
-        return actor_loss + self.lambda_speed * r_loss + c_loss, stats
+        stats = torch.cat([torch.stack([actor_loss, c_loss, clip_frac, kl]).detach(), aux_stats.to(adv.dtype)])
+        return actor_loss + aux_loss + c_loss, stats
 
     def _normalized_advantages(self, advantages: torch.Tensor) -> torch.Tensor:
         if not self.dist.enabled:

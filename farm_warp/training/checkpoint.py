@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from farm_warp.policy.files import CheckpointError
+from farm_warp.policy.files import CheckpointError, policy_kind
 from farm_warp.training.config import TrainConfig
 from farm_warp.utils.configs import from_dict
 
@@ -46,16 +46,23 @@ def checkpoint_config(ckpt: dict) -> TrainConfig:
 
 
 def upgrade_config(config: dict) -> dict:
-    """A config written before the reward table (flat ``w_<term>`` and ``k_<term>`` keys, the
-    shipped base_fast.pt among them) as today's, each shaped term a weight and a scale."""
+    """A config written before the reward table took every term's form (flat ``w_<term>`` and
+    ``k_<term>`` keys, the shipped base_fast.pt among them; then ``power_coef`` and
+    ``power_free_steps`` beside the table) as today's: each term a Term."""
     reward = config.get("env", {}).get("reward", {})
-    flat = [k for k in reward if k.startswith(("w_", "k_"))]
-    if not flat:
+    old = [k for k in reward if k.startswith(("w_", "k_")) or k in ("power_coef", "power_free_steps")]
+    if not old:
         return config
-    table = {k: v for k, v in reward.items() if k not in flat}
-    for k in flat:
+    table = {k: v for k, v in reward.items() if k not in old}
+    for k in old:
         if k.startswith("w_"):
             table[k[2:]] = {"weight": reward[k], "scale": reward.get("k_" + k[2:])}
+    if "power_coef" in reward:
+        table["power"] = {
+            "weight": reward["power_coef"],
+            "scale": None,
+            "free_steps": reward.get("power_free_steps", 0),
+        }
     return {**config, "env": {**config["env"], "reward": table}}
 
 
@@ -79,22 +86,27 @@ def check_resumable(ckpt: dict, manifest: list[dict]) -> None:
         )
 
 
-def check_stage(ckpt: dict, trains_moe: bool) -> None:
-    """A policy a new run of this stage can start from (--init-from: the same kind of policy)."""
-    if bool(ckpt.get("is_moe")) != trains_moe:
+def check_stage(ckpt: dict, kind: str) -> None:
+    """A policy a new run can start from with --init-from: one of the run's policy kind."""
+    theirs = policy_kind(ckpt)
+    if theirs != kind:
+        hint = " (fine-tune it with --stage farm --base-checkpoint instead)" if kind != "tracker" else ""
         raise CheckpointError(
-            ckpt.get("path", "checkpoint"),
-            "is a MoE (FARM) checkpoint"
-            if ckpt.get("is_moe")
-            else "is a base checkpoint, and this run trains a MoE (fine-tune it instead)",
+            ckpt.get("path", "checkpoint"), f"holds a {theirs} policy, and this run trains a {kind} policy{hint}"
         )
 
 
-def check_base(base: dict, shapes: dict[str, tuple[int, ...]]) -> None:
-    """A base policy FARM can fine-tune in an env with these observation shapes."""
+def check_base(base: dict, shapes: dict[str, tuple[int, ...]], base_kind: str | None) -> None:
+    """A base policy the run's policy kind can fine-tune (``base_kind``: the kind it starts from),
+    in an env with these observation shapes."""
     where = base.get("path", "base checkpoint")
-    if base.get("is_moe"):
-        raise CheckpointError(where, "is a MoE (FARM) checkpoint; FARM fine-tunes a base-stage checkpoint")
+    theirs = policy_kind(base)
+    if base_kind is None:
+        raise CheckpointError(where, "this run's policy kind is not fine-tuned from a base policy")
+    if theirs != base_kind:
+        raise CheckpointError(
+            where, f"holds a {theirs} policy; FARM fine-tunes a {base_kind} policy (a checkpoint of --stage base)"
+        )
     base_shapes = {k: tuple(v) for k, v in base["obs_shapes"].items()}
     if base_shapes != shapes:
         raise CheckpointError(where, f"observation shapes {base_shapes} differ from this env's {shapes}")

@@ -69,21 +69,6 @@ class TrainConfig:
             return self.evaluation.speed
         return 0.5 * (self.env.speed_min + self.env.speed_max)
 
-    @property
-    def uses_moe(self) -> bool:
-        return self.stage == "farm" and self.policy.moe.uses_moe
-
-    @property
-    def freezes_base(self) -> bool:
-        """The MoE variants whose base tracker stays fixed while the experts learn."""
-        return self.uses_moe and self.policy.moe.freezes_base
-
-    @property
-    def router_loss_weight(self) -> float:
-        """PPO's lambda_speed: the SAR router's cross-entropy weight, 0 where there is no SAR."""
-        moe = self.policy.moe
-        return moe.lambda_speed if (self.uses_moe and moe.uses_sar) else 0.0
-
     def validate(self) -> None:
         if self.stage not in ("base", "farm"):
             raise ValueError(f"TrainConfig.stage must be 'base' or 'farm', got {self.stage!r}")
@@ -97,11 +82,12 @@ class TrainConfig:
         self.policy.validate()
         self.ppo.validate()
         self.evaluation.validate()
-        if self.ppo.compile and self.uses_moe and self.policy.moe.execution == "gather":
-            raise ValueError(
-                "ppo.compile needs policy.moe.execution=dense: gathered experts run on new row counts "
-                "every minibatch, which torch.compile would recompile for"
-            )
+        if self.ppo.compile:
+            from farm_warp.policy.kinds import actor_class  # torch: only where compiling is asked for
+
+            problem = actor_class(self.policy.kind).dynamic_shapes(self.policy)
+            if problem:
+                raise ValueError(f"ppo.compile needs a policy with static shapes: {problem}")
 
 
 def set_seed(cfg: TrainConfig, seed: int) -> None:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from farm_warp.articulation.config import Physics
 from farm_warp.evaluation.rollout import FAIL_MPJPE, evaluate_clips
 from farm_warp.motion.library import MotionLibrary
 from farm_warp.policy.files import policy_from_checkpoint
@@ -24,7 +23,7 @@ def mine(
     speed: float = MINING_SPEED,
     threshold: float = FAIL_MPJPE,
     progress: bool = True,
-    physics: Physics | None = None,
+    physics: str | None = None,
 ) -> dict:
     """Run the base policy deterministically on every clip at ``speed``; a clip is mined when its
     global MPJPE exceeds ``threshold`` at any frame. Writes and returns the clip list.

@@ -175,6 +175,11 @@ def small(stage: Stage, num_envs: int | None = None, terrain: TerrainKind = "fla
 PRESETS: dict[str, Callable[..., TrainConfig]] = {"paper": paper, "fast": fast, "wide": wide, "small": small}
 
 
+def farm_policy_kind(variant: MoEVariant) -> str:
+    """The policy a FARM variant fine-tunes: the residual MoE, or (fa_only) the base tracker itself."""
+    return "tracker" if variant == "fa_only" else "residual_moe"
+
+
 def make_config(
     stage: Stage,
     preset: str,
@@ -191,6 +196,7 @@ def make_config(
         raise ValueError(f"unknown preset {preset!r}; choose from {', '.join(PRESETS)}")
     cfg = PRESETS[preset](stage, num_envs) if terrain is None else PRESETS[preset](stage, num_envs, terrain)
     cfg.policy.moe = dataclasses.replace(cfg.policy.moe, variant=variant)
+    cfg.policy.kind = farm_policy_kind(variant) if stage == "farm" else "tracker"
     cfg.ppo.bf16 = bf16
     set_seed(cfg, seed)
     if iterations is not None:

@@ -11,17 +11,23 @@ import torch
 
 from farm_warp import skeleton as sk
 from farm_warp.env import TrackingEnv
-from farm_warp.env.config import REWARD_TERMS
 from farm_warp.motion.library import MotionLibrary
 from farm_warp.policy.actor_critic import ActorCritic
-from farm_warp.policy.files import CheckpointError, load_policy_weights, save_checkpoint, weights_fingerprint
-from farm_warp.policy.moe import load_strict
+from farm_warp.policy.files import (
+    BaseWeightsError,
+    CheckpointError,
+    load_base_weights,
+    load_policy_weights,
+    load_strict,
+    save_checkpoint,
+    weights_fingerprint,
+)
 from farm_warp.ppo import PPO, RolloutStorage
 from farm_warp.training.checkpoint import Start, check_base, check_resumable, check_stage
 from farm_warp.training.config import TrainConfig
-from farm_warp.training.device_sums import DeviceSums
 from farm_warp.training.logger import RunLogger
 from farm_warp.training.monitor import score
+from farm_warp.training.rollout_stats import RolloutStats
 from farm_warp.training.weight_average import WeightAverage
 from farm_warp.utils.configs import to_dict
 from farm_warp.utils.distributed import SINGLE, Dist
@@ -60,45 +66,31 @@ class Trainer:
         self.env = TrackingEnv(env_cfg, motions, device, defer_action_check=True)
         self.device = self.env.torch_device
         self.manifest = self.env.motions.manifest()
-        shapes = self.env.observation_shapes
-        self.policy = ActorCritic(cfg.policy, shapes, sk.NUM_DOFS, moe=cfg.uses_moe).to(self.device)
+        self.validation_manifest = validation.manifest() if validation is not None else []
+        self.policy = ActorCritic(cfg.policy, self.env.observation_shapes, sk.NUM_DOFS).to(self.device)
         self.base_checkpoint_path: str | None = None
-        # The base's weights (FARM): evaluate checks a FARM file against its base.
-        self.base_fingerprint: str | None = None
+        self.base_fingerprint: str | None = None  # the base's weights (FARM): evaluate checks the pair
         if cfg.stage == "farm" and resume is None:
             if start is None or start.mode != "fine_tune":
                 raise ValueError("a FARM run starts from a base policy: Start.fine_tune(base checkpoint)")
             self._load_base(start.checkpoint)
-        if cfg.freezes_base:
-            self.policy.freeze_base()
         dist.broadcast_module(self.policy)
         self.generator = torch.Generator(device=self.device).manual_seed(cfg.seed + RANK_SEED_STRIDE * dist.rank)
-        self.ppo = PPO(self.policy, cfg.ppo, self.generator, cfg.router_loss_weight, dist)
-        n = cfg.env.num_envs
-        self.storage = RolloutStorage(cfg.ppo.horizon, n, shapes, sk.NUM_DOFS, self.device)
-        self.episode_return = torch.zeros(n, device=self.device)
-        self.iteration = 0
-        self.env_steps = 0
-        self.train_seconds = 0.0  # wall time of iterations and evaluations, carried over resumes
-        self.eval_seconds = 0.0  # of which evaluations
-        self.checkpoint_seconds = 0.0  # writing checkpoints (outside train_seconds)
-        self.validation_manifest = validation.manifest() if validation is not None else []
-        self.clip_weights = self.env.motions.weights.astype("float64")
-        self.best_score: tuple[float, float] | None = None
-        self._new_best = False  # the last evaluation beat every earlier one: save() writes best.pt
-        self.last_eval: dict[str, float] = {}
-        self.last_eval_iteration = -1
-        self.target_reached = False
-        self.stop_reason: str | None = None
-        self.resumable_stop = False  # stopped by stop_after_s, before the run's own end
-        self._end: tuple | None = None  # (last iteration, start time, seconds allowed) while train() runs
+        self.ppo = PPO(self.policy, cfg.ppo, self.generator, dist)
+        self.storage = RolloutStorage(
+            cfg.ppo.horizon, cfg.env.num_envs, self.env.observation_shapes, sk.NUM_DOFS, self.device
+        )
+        actor = self.policy.actor
+        self.stats = RolloutStats(
+            cfg.env.num_envs, self.device, self.env.reward_terms, actor.routes, actor.route_name, dist
+        )
+        self._reset_counters()
         self.monitor = None
         if cfg.evaluation.every and dist.is_main:
             from farm_warp.training.monitor import build_monitor
 
             self.monitor = build_monitor(cfg.evaluation, self.env.motions, device, cfg.env, validation)
         self._fresh_run = resume is None  # a resumed run evaluated its start already
-        self._last_pass_full = True
         if resume is not None:
             self.load_state_dict(resume)
         elif start is not None and start.mode == "init":
@@ -112,6 +104,25 @@ class Trainer:
         if dist.is_main:
             self.out_dir.mkdir(parents=True, exist_ok=True)
             self.logger = RunLogger(self.out_dir, resume_iteration=self.iteration if resume is not None else None)
+
+    def _reset_counters(self) -> None:
+        """A new run's counters, schedule state and evaluation decisions (a start from a checkpoint
+        then takes what it carries over)."""
+        self.iteration = 0
+        self.env_steps = 0
+        self.train_seconds = 0.0  # wall time of iterations and evaluations, carried over resumes
+        self.eval_seconds = 0.0  # of which evaluations
+        self.checkpoint_seconds = 0.0  # writing checkpoints (outside train_seconds)
+        self.clip_weights = self.env.motions.weights.astype("float64")
+        self.best_score: tuple[float, float] | None = None
+        self._new_best = False  # the last evaluation beat every earlier one: save() writes best.pt
+        self.last_eval: dict[str, float] = {}
+        self.last_eval_iteration = -1
+        self.target_reached = False
+        self.stop_reason: str | None = None
+        self.resumable_stop = False  # stopped by stop_after_s, before the run's own end
+        self._end: tuple | None = None  # (last iteration, start time, seconds allowed) while train() runs
+        self._last_pass_full = True
 
     # ------------------------------------------------------------------ the loop
     def train(self, iterations: int | None = None, stop_after_s: float | None = None) -> dict[str, float]:
@@ -183,7 +194,7 @@ class Trainer:
         self.iteration += 1
         steps = self.cfg.ppo.horizon * self.cfg.env.num_envs * self.dist.world_size
         self.env_steps += steps
-        values = {**stats, **{f"loss/{k}" if "loss" in k else f"ppo/{k}": v for k, v in update.as_dict().items()}}
+        values = {**stats, **{f"loss/{k}" if "loss" in k else f"ppo/{k}": v for k, v in update.items()}}
         values.update(
             {
                 "perf/env_steps_per_s": steps / (t2 - t0),
@@ -222,10 +233,14 @@ class Trainer:
         t0 = time.perf_counter()
         self.last_eval_iteration = self.iteration
         values: dict[str, float] = {}
-        n = self.env.motions.num_clips
-        # Rank 0's decisions, shared by every rank (all of them must take part in the next save and
-        # in any extra final pass).
-        shared = torch.zeros(n + 3, dtype=torch.float64, device=self.device)
+        # Rank 0's decisions, by name, shared by every rank (all of them must take part in the next
+        # save and in any extra final pass).
+        decided = {
+            "clip_weights": torch.zeros(self.env.motions.num_clips, dtype=torch.float64, device=self.device),
+            "target_reached": torch.zeros((), device=self.device),
+            "new_best": torch.zeros((), device=self.device),
+            "full": torch.zeros((), device=self.device),
+        }
         if self.monitor is not None:
             full = self.monitor.next_is_full() if full is None else full
             # The final pass (reweight=False) leaves the monitor's schedule and per-clip results as
@@ -233,22 +248,22 @@ class Trainer:
             values = self.monitor.evaluate(
                 self.evaluated_policy, speed=self.cfg.evaluation_speed, full=full, keep=reweight
             )
-            shared[n + 2] = float(full)
-            shared[:n] = torch.as_tensor(self.monitor.clip_weights())
+            decided["full"].fill_(float(full))
+            decided["clip_weights"].copy_(torch.as_tensor(self.monitor.clip_weights()))
             if full:
                 self.last_eval = values
                 target = self.cfg.evaluation.target_success
-                shared[n] = float(target is not None and values["eval/success"] >= target - 1e-9)
+                decided["target_reached"].fill_(float(target is not None and values["eval/success"] >= target - 1e-9))
                 if self.best_score is None or score(values) > self.best_score:
                     self.best_score = score(values)
-                    shared[n + 1] = 1.0
-        shared = self.dist.all_reduce_sum(shared)
+                    decided["new_best"].fill_(1.0)
+        decided = self.dist.from_main(decided)
         if reweight and self.cfg.evaluation.reweight_clips:
-            self.clip_weights = shared[:n].cpu().numpy()
+            self.clip_weights = decided["clip_weights"].cpu().numpy()
             self.env.set_clip_weights(self.clip_weights)
-        self.target_reached = bool(shared[n] > 0)
-        self._new_best = bool(shared[n + 1] > 0)
-        self._last_pass_full = bool(shared[n + 2] > 0)
+        self.target_reached = bool(decided["target_reached"] > 0)
+        self._new_best = bool(decided["new_best"] > 0)
+        self._last_pass_full = bool(decided["full"] > 0)
         seconds = time.perf_counter() - t0
         self.train_seconds += seconds
         self.eval_seconds += seconds
@@ -272,9 +287,9 @@ class Trainer:
 
     @torch.no_grad()
     def rollout(self) -> dict[str, float]:
-        env, policy, storage = self.env, self.policy, self.storage
-        experts = policy.cfg.moe.num_experts + 1 if policy.is_moe else 1
-        sums = DeviceSums()
+        env, policy, storage, stats = self.env, self.policy, self.storage, self.stats
+        routes = policy.actor.routes > 0
+        stats.begin()
         env.nonfinite_action_steps.zero_()
         obs = self.obs
         for _ in range(self.cfg.ppo.horizon):
@@ -284,45 +299,18 @@ class Trainer:
             raw_value = policy.value_norm.denormalize(value)
             obs, reward, terminated, truncated, info = env.step(actions)
             storage.add_transition(actions, log_prob, raw_value, reward, terminated, truncated)
-            done = terminated | truncated
-            self.episode_return += reward
-            done_f = done.float()
-            sums.add("reward", reward.sum())
-            sums.add("terms", info["reward_terms"].sum(0))
-            sums.add("mpjpe", info["mpjpe_g"].sum())
-            sums.add("done", done_f.sum())
-            sums.add("success", (truncated & done).float().sum())
-            sums.add("length", (info["episode_length"].float() * done_f).sum())
-            sums.add("return", (self.episode_return * done_f).sum())
-            if policy.is_moe:
-                sums.add("usage", torch.bincount(aux["active_experts"].long(), minlength=experts))
-            self.episode_return *= 1.0 - done_f
+            stats.step(reward, terminated, truncated, info, policy.actor.route(aux) if routes else None)
         self.obs = obs
-        sums.add("nonfinite", env.nonfinite_action_steps)
+        extra = {"nonfinite": env.nonfinite_action_steps}
         if env.start_bins is not None:  # the distribution this rollout's starts were drawn from
-            sums.add("start_stats", env.start_bins.stats)
-        totals = sums.read(self.dist)  # over all ranks (one host sync per rollout)
+            extra["start_stats"] = env.start_bins.stats
+        values, totals = stats.end(extra)  # over all ranks (one host sync per rollout)
         if totals["nonfinite"] > 0:
             raise FloatingPointError(
                 f"the policy produced NaN or inf actions in {totals['nonfinite']:.0f} env-steps of iteration "
                 f"{self.iteration + 1}'s rollout; stopped before updating on them (the last checkpoint in "
                 f"{self.out_dir} is intact; a lower learning rate or --set ppo.max_grad_norm may help)"
             )
-        n = float(self.cfg.ppo.horizon * self.cfg.env.num_envs * self.dist.world_size)
-        episodes = max(totals["done"], 1.0)
-        values = {
-            "train/reward": totals["reward"] / n,
-            "tracking/mpjpe_g_mm": 1000 * totals["mpjpe"] / n,
-            "episode/count": totals["done"],
-            "episode/length": totals["length"] / episodes,
-            "episode/success": totals["success"] / episodes,
-            "episode/return": totals["return"] / episodes,
-        }
-        for name, v in zip(REWARD_TERMS, totals.vector("terms"), strict=True):
-            values[f"reward/{name}"] = v / n
-        if policy.is_moe:
-            for k, count in enumerate(totals.vector("usage")):
-                values[f"moe/experts_{k}"] = count / n
         if "start_stats" in totals:  # each rank draws from its own bins: the ranks' mean
             entropy, top = (v / self.dist.world_size for v in totals.vector("start_stats"))
             values["starts/entropy"] = entropy
@@ -342,7 +330,7 @@ class Trainer:
         per_rank = {
             "env": self.env.state_dict(),
             "generator": self.generator.get_state(),
-            "episode_return": self.episode_return.cpu(),
+            "episode_return": self.stats.episode_return.cpu(),
         }
         ranks = self.dist.gather_to_main(per_rank)
         new_best, self._new_best = self._new_best, False  # on every rank: they decide saves together
@@ -371,7 +359,6 @@ class Trainer:
             "ranks": ranks,
             "obs_shapes": {k: list(v) for k, v in self.env.observation_shapes.items()},
             "action_dim": sk.NUM_DOFS,
-            "is_moe": self.policy.is_moe,
             "motion_specs": self.motion_specs,
             "motion_manifest": self.manifest,
             "validation_manifest": self.validation_manifest,
@@ -396,8 +383,6 @@ class Trainer:
         check_resumable(ckpt, self.manifest)
         raw = "policy_train" if "policy_train" in ckpt else "policy"  # the raw weights, when it averaged
         load_strict(self.policy, ckpt[raw], f"the checkpoint's {raw}")
-        if self.cfg.freezes_base:
-            self.policy.freeze_base()
         self.ppo.load_state_dict(ckpt["ppo"])
         self.iteration = int(ckpt["iteration"])
         self.env_steps = int(ckpt["env_steps"])
@@ -417,7 +402,7 @@ class Trainer:
             mine = ranks[self.dist.rank]
             self.generator.set_state(mine["generator"])
             self.env.load_state_dict(mine["env"])
-            self.episode_return.copy_(mine["episode_return"].to(self.device))
+            self.stats.episode_return.copy_(mine["episode_return"].to(self.device))
         elif self.dist.is_main:
             warnings.warn(
                 f"{ckpt.get('path', 'checkpoint')}: saved by {len(ranks)} processes, resumed by "
@@ -431,19 +416,19 @@ class Trainer:
         """A new run from another run's policy and normalisers (a weights-only file will do), with
         a fresh optimiser and episodes. The counters go on, so that minutes and env-steps count
         all the training the policy has had."""
-        check_stage(ckpt, self.policy.is_moe)
+        check_stage(ckpt, self.cfg.policy.kind)
         load_policy_weights(self.policy, ckpt, hint=" (was it trained with another preset?)")
         self.iteration = int(ckpt.get("iteration", 0))
         self.env_steps = int(ckpt.get("env_steps", 0))
         self.train_seconds = float(ckpt.get("train_seconds", 0.0))
 
     def _load_base(self, base: dict) -> None:
-        """FARM's start: the base policy into the MoE policy's base; its fingerprint is recorded."""
-        check_base(base, self.env.observation_shapes)
+        """FARM's start: the base policy into the policy kind's base; its fingerprint is recorded."""
+        check_base(base, self.env.observation_shapes, self.policy.actor.base_kind)
         where = base.get("path", "base checkpoint")
         try:
-            self.policy.load_base(base["policy"])
-        except ValueError as e:
+            load_base_weights(self.policy, base["policy"])
+        except BaseWeightsError as e:
             raise CheckpointError(where, f"{e} (was it trained with another preset?)") from None
         self.base_checkpoint_path = where
         self.base_fingerprint = weights_fingerprint(base["policy"])

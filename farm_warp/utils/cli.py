@@ -56,24 +56,21 @@ def fraction(text: str) -> float:
     return value
 
 
-# Every motion source that load_motions reads, for the --motions help of every command.
-MOTION_SOURCES = (
-    "a motion library .npz (data import), AMASS .npz, .bvh (CMU, Bandai Namco, LAFAN1 / Mixamo rigs) or "
-    "DeepMimic .txt files or folders of them, or 'embedded'"
-)
+def physics_flag_options(default: str) -> dict:
+    """argparse's arguments of --physics: the registered engines (``default`` says what applies
+    without the flag)."""
+    from farm_warp.articulation.config import AUTO_ENGINES, ENGINES, physics_names  # a plain module: no Warp
+
+    engines = ", ".join(f"{name} ({entry.help})" for name, entry in ENGINES.items())
+    auto = ", ".join(f"{engine} on {device}" for device, engine in AUTO_ENGINES.items())
+    return {
+        "choices": physics_names(),
+        "help": f"the engine that steps the simulation: {engines}, or auto ({auto}) (default: {default})",
+    }
 
 
 def add_physics_flag(p: argparse.ArgumentParser, default: str) -> None:
-    """--physics: the engine that steps the worlds (``default`` says what applies without it)."""
-    from farm_warp.articulation.config import PHYSICS  # a plain dataclass module: no Warp
-
-    p.add_argument(
-        "--physics",
-        choices=PHYSICS,
-        help="the engine that steps the simulation: mujoco_warp (MuJoCo Warp, cuda or cpu), mujoco_c "
-        "(MuJoCo's C engine, cpu only, many times faster there), auto (mujoco_warp on cuda, mujoco_c "
-        f"on cpu) (default: {default})",
-    )
+    p.add_argument("--physics", **physics_flag_options(default))
 
 
 def refused_early(
@@ -101,7 +98,7 @@ def _early_problem(checkpoints, motions, files, device) -> str | None:
                 return f"{path}: no such checkpoint ({flag})"
     for spec in motions or []:
         if spec != "embedded" and not Path(spec).exists():
-            return f"{spec}: no such file or folder (use {MOTION_SOURCES})"
+            return f"{spec}: no such file or folder (motion files, folders of them, a library .npz or 'embedded')"
     for flag, path in (files or {}).items():
         if path is not None and not Path(path).exists():
             return f"{flag} {path}: no such file"

@@ -61,6 +61,21 @@ class Dist:
         for t in list(module.parameters()) + list(module.buffers()):
             dist.broadcast(t.data, src=0)
 
+    def from_main(self, values: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Rank 0's named tensors on every rank, in one broadcast: every rank passes the same
+        names, shapes and device (the other ranks' values are ignored)."""
+        if not self.enabled:
+            return values
+        names = sorted(values)
+        flat = torch.cat([values[k].double().reshape(-1) for k in names])
+        dist.broadcast(flat, src=0)
+        out, offset = {}, 0
+        for k in names:
+            n = values[k].numel()
+            out[k] = flat[offset : offset + n].view(values[k].shape).to(values[k].dtype)
+            offset += n
+        return out
+
     def gather_to_main(self, obj):
         """A list of every rank's ``obj`` on rank 0 (None elsewhere)."""
         if not self.enabled:
