@@ -7,6 +7,10 @@ import platform
 import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
+
+# farm_warp from this checkout, installed or not (a GPU machine carries the tree, not a venv)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 try:
     import warp as wp

@@ -64,11 +64,7 @@ def play(evaluator: ClipEvaluator, policy, speed: float, start_frames=None, nois
     generator = None if noise_seed is None else torch.Generator(device=env.torch_device).manual_seed(noise_seed)
     check_policy(env, policy)
     policy.eval()
-    out = []
-    for first in range(0, n, evaluator.num_envs):
-        chunk = list(range(first, min(first + evaluator.num_envs, n)))
-        out += play_clips(env, policy, motions, chunk, speed, set(), starts, last, generator)
-    return out
+    return play_clips(env, policy, motions, list(range(n)), speed, set(), starts, last, generator)
 
 
 def main(argv: list[str] | None = None) -> int:

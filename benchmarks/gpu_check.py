@@ -20,6 +20,7 @@ import torch
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent / "tests"))
+sys.path.insert(0, str(HERE.parent))  # farm_warp from this checkout, installed or not (a GPU machine)
 import torch_reference as ref  # noqa: E402
 from common import emit  # noqa: E402
 

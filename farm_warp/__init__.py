@@ -4,6 +4,11 @@ import os as _os
 import sys as _sys
 import types as _types
 
+# OpenMP's idle threads sleep instead of spinning (read when torch loads its OpenMP, so set before
+# any import of torch): on a shared CPU, spinning threads cost training two thirds of its speed
+# beside one busy process (farm_warp/threads.py). The environment's own setting wins.
+_os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 _wp: _types.ModuleType | None
 try:
     import warp as _wp

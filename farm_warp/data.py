@@ -23,7 +23,8 @@ import numpy as np
 
 from farm_warp.motion.clip import MotionFileError
 from farm_warp.motion.formats import formats_help, motion_sources
-from farm_warp.utils.cli import Parser, add_physics_flag, positive_float, refused_early
+from farm_warp.utils.cli import Parser, add_physics_flag, plugins_refused, positive_float, refused_early
+from farm_warp.utils.names import listed, unknown
 
 
 def cmd_import(args) -> int:
@@ -150,9 +151,11 @@ def cmd_play(args) -> int:
 
     library = load_motions([args.motions], progress=not args.quiet)
     if args.clip not in library.names:
-        close = [n for n in library.names if args.clip.lower() in n.lower()][:8]
-        hint = f"; similar: {', '.join(close)}" if close else f"; it has: {', '.join(library.names[:12])}"
-        raise ValueError(f"no clip named {args.clip!r} in {args.motions}{hint}")
+        containing = [n for n in library.names if args.clip.lower() in n.lower()]
+        hint = (
+            f"; names containing it: {listed(containing, 8)}" if containing else f"; its clips: {listed(library.names)}"
+        )
+        raise ValueError(unknown("clips", [args.clip], library.names, f"in {args.motions}") + hint)
     c = library.names.index(args.clip)
     start, frames = int(library.clip_start_np[c]), int(library.clip_frames_np[c])
     ref = library.frames["body_pos"][start : start + frames].numpy()
@@ -230,6 +233,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    if plugins_refused():
+        return 2
     args = build_parser().parse_args(argv)
     sources = getattr(args, "paths", None) or getattr(args, "motions", None)
     if refused_early(motions=[sources] if isinstance(sources, str) else sources, device=getattr(args, "device", None)):

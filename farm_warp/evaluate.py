@@ -1,8 +1,8 @@
 """Evaluate motion trackers the way the FARM paper reports them.
 
-  python -m farm_warp.evaluate --checkpoint runs/farm --motions amass_test.npz asap.npz --out eval/
+  python -m farm_warp.evaluate --checkpoint runs/farm --motions amass_test.npz asap.npz --out runs/eval_farm
   python -m farm_warp.evaluate --checkpoint runs/base --checkpoint runs/farm --motions hard.npz --speed 1.25
-  python -m farm_warp.evaluate --checkpoint runs/farm --motions embedded --plot-clips cartwheel --export-usd eval/usd
+  python -m farm_warp.evaluate --checkpoint runs/farm --motions embedded --plot-clips cartwheel --export-usd runs/usd
 
 Every clip is played once from its first frame, one env per clip, with deterministic
 actions, on flat ground, at --speed. As in the paper, a clip fails if its global MPJPE
@@ -31,7 +31,15 @@ from pathlib import Path
 from farm_warp.motion.clip import MotionFileError
 from farm_warp.motion.formats import motion_sources
 from farm_warp.policy.files import CheckpointError
-from farm_warp.utils.cli import Parser, add_physics_flag, positive_float, positive_int, refused_early
+from farm_warp.utils.cli import (
+    Parser,
+    add_physics_flag,
+    plugins_refused,
+    positive_float,
+    positive_int,
+    refused_early,
+)
+from farm_warp.utils.names import unknown as unknown_names
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -72,16 +80,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speed", type=positive_float, default=1.0, help="playback speed (default 1.0)")
     p.add_argument(
         "--out",
-        help="output directory (default: eval/, or eval-2/, eval-3/, ... where it holds an earlier "
-        "evaluation: nothing is overwritten unless --out names it)",
+        help="output directory (default: runs/eval/, or runs/eval-2/, runs/eval-3/, ... where it holds an "
+        "earlier evaluation: nothing is overwritten unless --out names it)",
     )
     p.add_argument("--device", help="cpu, cuda or cuda:N (default: cuda if present, else cpu)")
-    add_physics_flag(p, "the checkpoint's; another engine than training's is a sim2sim check")
+    p.add_argument(
+        "--threads",
+        type=positive_int,
+        help="CPU threads of torch and of MuJoCo's C engine (default: FARM_WARP_THREADS, else the cores this "
+        "process may use; farm_warp/threads.py)",
+    )
+    add_physics_flag(
+        p,
+        "the checkpoint's; one that says auto, as checkpoints/base_fast.pt and every run trained without "
+        "--physics, runs auto's engine of this device, named in the header and the table; another engine "
+        "than training's is a sim2sim check",
+    )
     p.add_argument(
         "--max-envs",
         type=positive_int,
-        help="clips evaluated in parallel, longest first (default: 1024 on a GPU, 16 on a CPU, where every "
-        "env-step costs and a chunk runs until its longest clip ends)",
+        help="clips played at a time, streamed longest first: an env that finishes its clip takes the next "
+        "(default: 1024 on a GPU, 16 on a CPU, where every env-step costs)",
     )
     p.add_argument(
         "--plot-clips",
@@ -115,6 +134,8 @@ def _labels(paths: list[str]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    if plugins_refused():
+        return 2
     args = build_parser().parse_args(argv)
     if refused_early(
         checkpoints={"--checkpoint": args.checkpoint},
@@ -136,12 +157,14 @@ def main(argv: list[str] | None = None) -> int:
 def run(args) -> int:
 
     from farm_warp import skeleton as sk
+    from farm_warp.articulation.config import engine_phrase
     from farm_warp.articulation.humanoid import resolve_device
     from farm_warp.evaluation import report
     from farm_warp.evaluation.rollout import ClipEvaluator, ObservationMismatch, eval_envs
     from farm_warp.motion.selection import select_clips
     from farm_warp.motion.sources import load_motions
     from farm_warp.policy.files import check_pair, load_checkpoint, policy_from_checkpoint
+    from farm_warp.threads import apply_thread_policy
     from farm_warp.training.checkpoint import checkpoint_config
     from farm_warp.utils.io import write_text_atomic
     from farm_warp.utils.progress import announce_build
@@ -149,6 +172,7 @@ def run(args) -> int:
     if len(args.checkpoint) > 2:
         raise ValueError("give one checkpoint, or two to compare")
     device = str(resolve_device(args.device))
+    threads = apply_thread_policy(args.threads)
     progress = not args.quiet
     # Everything is read and checked before anything is evaluated or written.
     ckpts = [load_checkpoint(c) for c in args.checkpoint]
@@ -171,16 +195,16 @@ def run(args) -> int:
         )
     unknown = [c for c in plot_clips if c not in motions.names]
     if unknown:
-        raise ValueError(f"--plot-clips: not in the motions: {unknown}")
+        raise ValueError(f"--plot-clips: {unknown_names('clips', unknown, motions.names, 'in the motions')}")
     if len(ckpts) == 2 and checkpoint_config(ckpts[1]).stage == "farm":  # FARM against its base: the right one?
         problem = check_pair(ckpts[0], ckpts[1])
         if problem:
             print(f"warning: {problem}", file=sys.stderr)
     labels = _labels(args.checkpoint)
-    out_dir = Path(args.out) if args.out else unused_dir(Path("eval"))
+    out_dir = Path(args.out) if args.out else unused_dir(Path("runs") / "eval")
     if not args.out:
         print(f"tables, per-clip CSVs and plots go to {out_dir}/ (--out chooses)", file=sys.stderr)
-    results, summaries, engines = {}, {}, {}
+    results, summaries, engines, settings = {}, {}, {}, {}
     policies = []
     for ckpt in ckpts:  # every checkpoint is checked before the (long) evaluation starts
         if ckpt.get("action_dim", sk.NUM_DOFS) != sk.NUM_DOFS:
@@ -192,6 +216,9 @@ def run(args) -> int:
             cfg.env.sim = dataclasses.replace(cfg.env.sim, physics=args.physics)
         policies.append((cfg, policy_from_checkpoint(ckpt, device)))
     for label, ckpt, (cfg, policy) in zip(labels, ckpts, policies, strict=True):
+        given = "--physics" if args.physics else "the checkpoint's"
+        on = f", on {threads}" if device == "cpu" else ""
+        print(f"{label}: physics {engine_phrase(cfg.env.sim.physics, device)}, {given}{on}", file=sys.stderr)
         try:
             envs = eval_envs(motions.num_clips, device, args.max_envs)
             with announce_build(f"{envs} evaluation envs", device, enabled=progress):
@@ -201,9 +228,10 @@ def run(args) -> int:
             raise CheckpointError(ckpt["path"], str(e)) from None
         results[label], summaries[label] = out, report.summarize(out, split_of)
         engines[label] = evaluator.env.art.physics
+        settings[label] = cfg.env.sim.physics
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    table = report.markdown_table(summaries, args.speed)
+    table = report.markdown_table(summaries, args.speed, {k: engine_phrase(settings[k], device) for k in summaries})
     write_text_atomic(out_dir / "table.md", table)
     print(table)
     summary = {
@@ -211,7 +239,8 @@ def run(args) -> int:
         "checkpoints": dict(zip(labels, args.checkpoint, strict=True)),
         "motions": specs,
         "datasets": motions.datasets,
-        "physics": engines,
+        "physics": engines,  # the engine each checkpoint ran on
+        "physics_setting": settings,  # as the checkpoint (or --physics) said it: auto, or an engine
         "results": summaries,
     }
     if len(labels) == 2:

@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 
 from farm_warp.policy.files import CheckpointError
-from farm_warp.utils.cli import Parser, refused_early
+from farm_warp.utils.cli import Parser, plugins_refused, refused_early
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -50,6 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    if plugins_refused():
+        return 2
     p = build_parser()
     args = p.parse_args(argv)
     if not (args.weights or args.onnx):

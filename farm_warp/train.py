@@ -24,6 +24,7 @@ continues a run exactly where its checkpoint left it.
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
 import os
 import sys
@@ -44,6 +45,7 @@ from farm_warp.utils.cli import (
     fraction,
     non_negative_int,
     physics_flag_options,
+    plugins_refused,
     positive_float,
     positive_int,
     refused_early,
@@ -60,7 +62,7 @@ class Flag:
     after (and ``{default}`` in the help names it)."""
 
     name: str
-    options: dict[str, Any]  # argparse's keyword arguments
+    options: dict[str, Any] | Callable[[], dict[str, Any]]  # argparse's keyword arguments (or made when parsing)
     default: Any = None
     mining: bool = False  # --stage mine takes it (any other flag given is an error there)
     # The checkpoint config's value of a flag that chooses the config: a run from a checkpoint
@@ -83,7 +85,11 @@ FLAGS: tuple[Flag, ...] = (
         mining=True,
         from_config=lambda c: c.stage,
     ),
-    Flag("--motions", dict(nargs="+", metavar="SPEC", help=f"{motion_sources()} (default: embedded)"), mining=True),
+    Flag(  # the motion formats and engines as registered when the parser is built (plugins included)
+        "--motions",
+        lambda: dict(nargs="+", metavar="SPEC", help=f"{motion_sources()} (default: embedded)"),
+        mining=True,
+    ),
     Flag(
         "--clips",
         dict(
@@ -105,8 +111,17 @@ FLAGS: tuple[Flag, ...] = (
     ),
     Flag("--device", dict(help="cpu, cuda or cuda:N (default: cuda if present, else cpu)"), mining=True),
     Flag(
+        "--threads",
+        dict(
+            type=positive_int,
+            help="CPU threads of torch and of MuJoCo's C engine (default: FARM_WARP_THREADS, else the cores "
+            "this process may use; farm_warp/threads.py)",
+        ),
+        mining=True,
+    ),
+    Flag(
         "--physics",
-        physics_flag_options("auto; --resume and --init-from: the run's"),
+        lambda: physics_flag_options("auto; --resume and --init-from: the run's"),
         mining=True,
         from_config=lambda c: c.env.sim.physics,
         init_applies=True,
@@ -170,7 +185,16 @@ FLAGS: tuple[Flag, ...] = (
         ),
         default=False,
     ),
-    Flag("--resume", dict(metavar="CKPT", help="checkpoint file or run directory to continue exactly")),
+    Flag(
+        "--resume",
+        dict(
+            metavar="CKPT",
+            help="checkpoint file or run directory to continue exactly; a run writes its latest.pt every "
+            "checkpoint_every iterations (the preset's: 25 small, 50 fast and wide, 250 paper), once a "
+            "minute (checkpoint_every_min; --set checkpoint_every_min=none: by iterations only) and when "
+            "it stops, so a killed run re-runs at most the iterations of about a minute",
+        ),
+    ),
     Flag(
         "--init-from",
         dict(
@@ -224,7 +248,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m farm_warp.train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     for flag in FLAGS:
-        options = dict(flag.options)
+        options = flag.options() if callable(flag.options) else dict(flag.options)
         options["help"] = options["help"].replace("{default}", str(flag.default))
         p.add_argument(flag.name, dest=flag.dest, default=None, **options)
     return p
@@ -236,11 +260,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     args.given = {flag.dest for flag in FLAGS if getattr(args, flag.dest) is not None}
     for flag in FLAGS:
         if getattr(args, flag.dest) is None:
-            setattr(args, flag.dest, flag.default)
+            setattr(args, flag.dest, copy.copy(flag.default))  # a list default is this parse's own
     return args
 
 
 def main(argv: list[str] | None = None) -> int:
+    if plugins_refused():
+        return 2
     args = parse_args(argv)
     if refused_early(
         checkpoints={"--resume": args.resume, "--init-from": args.init_from, "--base-checkpoint": args.base_checkpoint},
@@ -272,10 +298,13 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run(args, dist, device: str | None) -> int:
+    from farm_warp.articulation.config import engine_phrase
     from farm_warp.articulation.humanoid import resolve_device
+    from farm_warp.threads import apply_thread_policy
     from farm_warp.training.runner import Trainer
 
     device = str(resolve_device(device))
+    threads = apply_thread_policy(args.threads)
     out = Path(args.out or f"runs/{args.stage}-{time.strftime('%Y%m%d-%H%M%S')}")
     if dist.enabled and args.out is None and args.resume is None:
         raise ValueError("with torchrun, give --out (every rank must agree on the run directory)")
@@ -294,9 +323,13 @@ def run(args, dist, device: str | None) -> int:
         held = f" (+ {validation.num_clips} validation clips)" if validation is not None else ""
         print(
             f"{cfg.stage} training: preset {cfg.preset}, {cfg.env.num_envs} envs on {device}{ranks}, "
-            f"{motions.num_clips} clips{held}, {cfg.iterations} iterations -> {out}",
+            f"physics {engine_phrase(cfg.env.sim.physics, device)}, "
+            f"{motions.num_clips} clips{held}, {cfg.iterations} iterations -> {out}"
+            + (f"; {threads}" if device == "cpu" else ""),
             file=sys.stderr,
         )
+        if start is not None and start.mode == "resume":
+            print(resume_note(start.checkpoint, out, cfg.iterations), file=sys.stderr)
     with announce_build(f"{cfg.env.num_envs} envs and the {cfg.preset} policy", device, enabled=dist.is_main):
         trainer = Trainer(
             cfg,
@@ -322,6 +355,23 @@ def run(args, dist, device: str | None) -> int:
         print(f"done ({why}): {headline}; checkpoints in {out / 'checkpoints'} (latest.pt, best.pt)")
         print(next_commands(cfg.stage, out, specs, trainer.base_checkpoint_path, trainer.resumable_stop, args.split))
     return 0
+
+
+def resume_note(ckpt: dict, out: Path, iterations: int) -> str:
+    """Where --resume continues: the checkpoint's iteration and time, and the iterations a killed
+    run logged after it, which run again."""
+    from farm_warp.training.logger import last_logged_iteration
+
+    at = int(ckpt["iteration"])
+    path = Path(ckpt["path"])
+    saved = time.strftime("%Y-%m-%d %H:%M", time.localtime(path.stat().st_mtime))
+    minutes = float(ckpt.get("train_seconds", 0.0)) / 60.0
+    note = f"resuming from {path}: iteration {at} of {iterations}, {minutes:.1f} training minutes, saved {saved}"
+    logged = last_logged_iteration(out)
+    if logged is not None and logged > at:
+        again = f"iteration {at + 1}" if logged == at + 1 else f"iterations {at + 1}-{logged}"
+        note += f"; {again}, logged after it, run again"
+    return note
 
 
 def run_mining(args, dist, device: str, out: Path, progress: bool) -> int:

@@ -11,6 +11,17 @@ from farm_warp import quiet_warp
 
 quiet_warp()
 
+
+@pytest.fixture(autouse=True, scope="session")
+def scratch_working_directory(tmp_path_factory):
+    """The tests run in a scratch folder: what a library writes into the working directory (MuJoCo's
+    MUJOCO_LOG.TXT when it warns, a command's default runs/) stays out of the clone."""
+    before = os.getcwd()
+    os.chdir(tmp_path_factory.mktemp("cwd"))
+    yield
+    os.chdir(before)
+
+
 # The real data sets: ../shared/data beside the checkout, or wherever FARM_WARP_DATA points.
 SHARED_DATA = Path(os.environ.get("FARM_WARP_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
 ASAP_DIR = SHARED_DATA / "asap_smpl"

@@ -64,3 +64,21 @@ def test_commands_run_from_the_folder_that_holds_a_clone_named_farm_warp(tmp_pat
     )
     assert run.returncode == 0, run.stderr[-800:]
     assert "--physics" in run.stdout
+
+
+def test_wrong_names_get_the_closest_ones_and_cut_lists_say_so(embedded_library, tmp_path, capsys):
+    from farm_warp.motion.selection import select_clips
+
+    with pytest.raises(
+        ValueError, match=r"clips not in the motion library: 'walkk' \(did you mean 'walk'\?\); it has 15 clips"
+    ):
+        select_clips(embedded_library, ["walkk"])
+    with pytest.raises(SystemExit):
+        train_cli.build_parser().parse_args(["--preset", "smal"])
+    assert "invalid choice: 'smal'" in (err := capsys.readouterr().err) and "(did you mean 'small'?)" in err
+    split = ROOT / "benchmarks" / "splits" / "corpus_v2.json"
+    assert train_cli.main(["--split", str(split)]) == 2
+    assert "no such file (did you mean" in (err := capsys.readouterr().err) and "corpus_v1.json" in err
+    assert data_cli.main(["play", "cartweel", "--quiet", "--out", str(tmp_path / "x.gif")]) == 2
+    err = capsys.readouterr().err
+    assert "'cartweel' (did you mean 'cartwheel'" in err and "it has 15 clips" in err and "(3 more, 15 in all)" in err

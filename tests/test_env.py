@@ -100,7 +100,7 @@ def test_a_reward_term_of_another_form_is_one_table_entry_and_one_function(embed
     the torch reference follow, and the step still replays as captured graphs."""
     import warp as wp
 
-    from farm_warp.env.config import RewardConfig, _term
+    from farm_warp.env.config import RewardConfig, term
     from farm_warp.kernels.rewards import MEASURES, TrackingState, reward_term
 
     @reward_term("action_rate")
@@ -114,14 +114,20 @@ def test_a_reward_term_of_another_form_is_one_table_entry_and_one_function(embed
 
     @dataclasses.dataclass
     class WithActionRate(RewardConfig):
-        action_rate: Term = _term(0.02)
+        action_rate: Term = term(0.02)
 
     try:
         cfg = EnvConfig(num_envs=4, seed=5, reward=WithActionRate(), termination_distance=None)
         env = TrackingEnv(cfg, embedded_library, "cpu")
         assert env.reward_terms[-1] == "action_rate" and env.info["reward_terms"].shape[1] == len(env.reward_terms)
         previous = torch.zeros(4, sk.NUM_DOFS)
-        for s in range(4):
+        saved = None
+        for s in range(6):
+            if s == 2:
+                saved = env.state_dict()  # the action history is part of the env's state
+            if s == 4:  # a reset clears it; a restored state brings it back
+                env.reset()
+                previous.zero_()
             actions = _random_actions(4, 300 + s)
             _, reward, *_ = env.step(actions)
             pos, quat, lin, ang = _sim(env)
@@ -135,6 +141,13 @@ def test_a_reward_term_of_another_form_is_one_table_entry_and_one_function(embed
             torch.testing.assert_close(reward, r, atol=1e-5, rtol=1e-4)
             assert (env.info["reward_terms"][:, -1] < 0).all()
             previous = actions
+        assert saved is not None and "previous_actions" in saved
+        env.load_state_dict(saved)
+        assert torch.equal(env.state_dict()["previous_actions"], saved["previous_actions"])
+        assert saved["previous_actions"].abs().sum() > 0
+        old = {k: v for k, v in saved.items() if k != "previous_actions"}  # saved before the history was kept
+        env.load_state_dict(old)
+        assert env.state_dict()["previous_actions"].abs().sum() == 0
     finally:
         del MEASURES["action_rate"]
 

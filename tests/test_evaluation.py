@@ -74,11 +74,12 @@ def test_evaluation_numbers_are_the_metrics_of_what_was_simulated(embedded_libra
         assert r.vel_error == pytest.approx(1000 * float(metrics.velocity_error(full_sim, full_ref).mean()), rel=1e-4)
 
 
-def test_a_clips_result_does_not_depend_on_its_chunk(embedded_library):
-    """Clips are played in chunks of max_envs, longest first (a CPU pays for every env-step until
-    a chunk's longest clip ends); each clip's numbers are those of one chunk holding every clip,
-    to rounding (they depend on the env slot at about 1e-7), in the library's order."""
-    from farm_warp.evaluation.rollout import ClipEvaluator, eval_envs
+def test_a_clips_result_does_not_depend_on_the_env_that_plays_it(embedded_library, monkeypatch):
+    """Clips stream through max_envs envs, longest first: an env that finishes its clip takes the
+    next, so every env-step plays a clip while clips remain. Each clip's numbers are those of every
+    clip in an env of its own, to rounding (they depend on the env slot at about 1e-7), in the
+    library's order."""
+    from farm_warp.evaluation.rollout import ClipEvaluator, clip_frames, eval_envs
     from farm_warp.policy.actor_critic import ActorCritic
 
     motions = embedded_library.select(["walk", "cartwheel", "run", "dance_a", "jump", "punch"])
@@ -87,11 +88,24 @@ def test_a_clips_result_does_not_depend_on_its_chunk(embedded_library):
     torch.manual_seed(0)
     policy = ActorCritic(cfg.policy, {"self": (358,), "targets": (15, 433), "terrain": (256,)}, 69)
     together = ClipEvaluator(motions, "cpu", cfg.env, max_envs=6).run(policy)
-    chunked = ClipEvaluator(motions, "cpu", cfg.env, max_envs=4).run(policy)
-    assert [r.name for r in chunked] == motions.names
-    for a, b in zip(chunked, together, strict=True):
-        assert (a.success, a.fell, a.frames, a.survived_frames) == (b.success, b.fell, b.frames, b.survived_frames)
-        assert (a.max_mpjpe_g, a.mpjpe_g, a.mpjpe_l) == pytest.approx((b.max_mpjpe_g, b.mpjpe_g, b.mpjpe_l), rel=1e-4)
+    frames = clip_frames(motions, 1 / 30, 1.0)
+    for envs in (4, 2):
+        evaluator = ClipEvaluator(motions, "cpu", cfg.env, max_envs=envs)
+        steps: list[int] = []
+        real_step = evaluator.env.step
+        monkeypatch.setattr(
+            evaluator.env, "step", lambda a, real_step=real_step, steps=steps: steps.append(1) or real_step(a)
+        )
+        streamed = evaluator.run(policy)
+        assert [r.name for r in streamed] == motions.names
+        for a, b in zip(streamed, together, strict=True):
+            assert (a.success, a.fell, a.frames, a.survived_frames) == (b.success, b.fell, b.frames, b.survived_frames)
+            assert (a.max_mpjpe_g, a.mpjpe_g, a.mpjpe_l, a.vel_error, a.acc_error) == pytest.approx(
+                (b.max_mpjpe_g, b.mpjpe_g, b.mpjpe_l, b.vel_error, b.acc_error), rel=1e-4
+            )
+        # idle env-steps only at the stream's end: fewer than one clip's worth per env
+        idle = len(steps) * envs - int(frames.sum())
+        assert 0 <= idle < (envs - 1) * int(frames.max()) + envs, (envs, len(steps), idle)
     assert not all(r.success for r in together), "an untrained policy should lose some clip"
     assert eval_envs(2000, "cpu") < eval_envs(2000, "cuda:0")
     assert eval_envs(6, "cuda:0") == 6 and eval_envs(100, "cpu", max_envs=4) == 4
@@ -201,7 +215,7 @@ def tiny_checkpoint(embedded_library, tmp_path_factory):
     return out
 
 
-def test_evaluate_cli_writes_tables_plots_and_usd(tiny_checkpoint, tmp_path, capsys):
+def test_evaluate_cli_writes_tables_plots_and_usd(tiny_checkpoint, embedded_library, tmp_path, capsys):
     out = tmp_path / "eval"
     code = eval_cli.main(
         [
@@ -242,10 +256,13 @@ def test_evaluate_cli_writes_tables_plots_and_usd(tiny_checkpoint, tmp_path, cap
     from PIL import Image
 
     with Image.open(tmp_path / "video" / f"{name}_walk.gif") as gif:  # every 2nd frame, 1 + frames recorded
+        header = open(out / f"clips_{name}.csv").readline().strip().split(",")
         walk = next(r for r in report_rows(out / f"clips_{name}.csv") if r[0] == "walk")
-        assert gif.n_frames == (int(walk[2]) + 2) // 2 and gif.size[0] > 200
-    header = open(out / f"clips_{name}.csv").readline().strip().split(",")
-    survived, frames = int(walk[header.index("survived_frames")]), int(walk[header.index("frames")])
+        assert gif.n_frames == (int(walk[header.index("steps")]) + 2) // 2 and gif.size[0] > 200
+    survived, frames = int(walk[header.index("survived_steps")]), int(walk[header.index("steps")])
+    # the clip's stored frames, as import and inspect count them (at 1.25x, not the steps + 1)
+    walk_frames = embedded_library.clips[embedded_library.names.index("walk")].num_frames
+    assert int(walk[header.index("clip_frames")]) == walk_frames != frames + 1
     success = walk[header.index("success")] == "1"
     assert 0 <= survived <= frames and (survived == frames) == success, (survived, frames, success)
     # the untrained policy fails every clip: the MPJPE over successful clips is null, the all-clip one is there
@@ -277,7 +294,7 @@ def test_data_play_renders_a_reference_clip(tmp_path, capsys):
         assert gif.n_frames >= 10
         assert f"{gif.n_frames} frames" in printed, printed  # what it says is what the GIF holds
     assert data_cli.main(["play", "rnu", "--quiet"]) == 2
-    assert "no clip named 'rnu'" in capsys.readouterr().err
+    assert "'rnu' (did you mean 'run'?)" in capsys.readouterr().err
 
 
 def test_evaluate_cli_bad_input_names_it_and_overwrites_nothing(tiny_checkpoint, tmp_path, capsys):
@@ -307,8 +324,8 @@ def test_evaluate_cli_bad_input_names_it_and_overwrites_nothing(tiny_checkpoint,
     assert eval_cli.main(["--checkpoint", str(bad), "--out", str(out), "--quiet"]) == 2
     assert "mismatch.pt" in capsys.readouterr().err
     for flags, message in (
-        (["--clips", "wlak"], "not in the motion library: ['wlak']"),
-        (["--skip-clips", "wlak"], "--skip-clips: not in the motions: ['wlak']"),
+        (["--clips", "wlak"], "clips not in the motion library: 'wlak' (did you mean 'walk'?); it has 15 clips"),
+        (["--skip-clips", "wlak"], "--skip-clips: clips not in the motions: 'wlak' (did you mean 'walk'?)"),
         (["--clips", "walk", "--skip-clips", "walk"], "leave no clip"),
     ):
         assert eval_cli.main(["--checkpoint", str(tiny_checkpoint), "--out", str(out), "--quiet", *flags]) == 2

@@ -175,3 +175,33 @@ def test_a_registered_motion_format_loads_and_is_named_by_the_help(hinge_csv, tm
     assert sorted(library.names) == ["nod", "sway"] and library.datasets == ["mine"]
     assert "notes.csv: expected 76 columns, got 3" in capsys.readouterr().err
     assert "hinge-angle .csv" in motion_sources()
+
+
+# ---------------------------------------------------------------------- plugins: registrations the commands see
+def test_plugins_named_in_the_environment_reach_every_command(tmp_path, monkeypatch, capsys):
+    from farm_warp import evaluate as evaluate_cli
+    from farm_warp import train as train_cli
+    from farm_warp.registry import load_plugins
+
+    (tmp_path / "my_farm_plugin.py").write_text(
+        "from farm_warp.articulation.config import register_engine\n"
+        "from farm_warp.policy.config import register_policy_kind\n"
+        "register_engine('plugin_c', 'farm_warp.articulation.mujoco_c:MuJoCoCEngine', 'the C engine, from a plugin',"
+        " devices=('cpu',))\n"
+        "register_policy_kind('plugin_tracker', 'farm_warp.policy.tracker:FCTracker')\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("FARM_WARP_PLUGINS", "my_farm_plugin")
+    try:
+        assert "my_farm_plugin" in load_plugins()
+        assert "plugin_c" in ENGINES and "plugin_tracker" in POLICY_KINDS
+        help_text = " ".join(train_cli.build_parser().format_help().split())
+        assert "plugin_c (the C engine, from a plugin)" in help_text
+        assert "plugin_c" in " ".join(evaluate_cli.build_parser().format_help().split())
+    finally:
+        ENGINES.pop("plugin_c", None)
+        POLICY_KINDS.pop("plugin_tracker", None)
+    monkeypatch.setenv("FARM_WARP_PLUGINS", "no_such_farm_plugin")
+    assert train_cli.main(["--help"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "FARM_WARP_PLUGINS: cannot import 'no_such_farm_plugin'" in err

@@ -635,3 +635,57 @@ def test_split_from_the_cli(tmp_path, capsys):
     )
     table = (tmp_path / "eval" / "table.md").read_text()
     assert "deepmimic train" in table and "deepmimic validation" in table and "Total validation" in table
+
+
+def test_checkpoints_are_written_by_time_as_well_as_by_iteration(embedded_library, tmp_path, monkeypatch):
+    """checkpoint_every_min saves latest.pt once that much time has passed since the last save, so
+    a kill loses at most about that much; without it, only every checkpoint_every iterations and at
+    the run's end. Time is the trainer's clock, here one minute per iteration."""
+    import farm_warp.training.runner as runner
+
+    motions = embedded_library.select(["walk"])
+    saved: dict[str, list[int]] = {}
+    for label, minutes in (("by_time", 1.0), ("by_count", None)):
+        cfg = _tiny(iterations=4)
+        cfg.checkpoint_every, cfg.checkpoint_every_min, cfg.evaluation.every = 1000, minutes, 0
+        trainer = Trainer(cfg, motions, "cpu", tmp_path / label, progress=False)
+        clock = iter(range(10_000))
+        monkeypatch.setattr(runner.time, "perf_counter", lambda clock=clock: 60.0 * next(clock))
+        real_save = trainer.save
+        saved[label] = []
+        monkeypatch.setattr(
+            trainer, "save", lambda t=trainer, s=saved[label], real=real_save: s.append(t.iteration) or real()
+        )
+        trainer.train()
+        monkeypatch.undo()
+    assert saved["by_time"] == [1, 2, 3, 4] and saved["by_count"] == [4]
+
+
+def test_resume_says_where_it_continues(embedded_library, tmp_path, capsys):
+    run = tmp_path / "run"
+    argv = [
+        "--num-envs",
+        "4",
+        "--iterations",
+        "2",
+        "--eval-every",
+        "0",
+        "--quiet",
+        "--out",
+        str(run),
+        "--device",
+        "cpu",
+    ]
+    argv += ["--clips", "walk"]
+    assert train_cli.main(argv) == 0
+    progress = run / "progress.csv"
+    width = len(progress.read_text().splitlines()[0].split(","))
+    with open(progress, "a") as f:  # a run killed after its checkpoint logged iterations 3 and 4
+        f.write("3" + ",0.5" * (width - 1) + "\n" + "4" + ",0.5" * (width - 1) + "\n")
+    capsys.readouterr()
+    assert train_cli.main(["--resume", str(run), "--iterations", "5", "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert f"resuming from {run / 'checkpoints' / 'latest.pt'}: iteration 2 of 5" in err
+    assert "iterations 3-4, logged after it, run again" in err
+    assert "physics mujoco_c (auto on cpu)" in err and "CPU thread" in err
+    assert "--set checkpoint_every_min=none" in " ".join(train_cli.build_parser().format_help().split())

@@ -47,6 +47,12 @@ def physics_names() -> tuple[str, ...]:
     return ("auto", *ENGINES)
 
 
+def engine_phrase(physics: str, device: str) -> str:
+    """The engine a setting runs on ``device``, as the commands print it: "mujoco_c (auto on cpu)"."""
+    engine = resolve_physics(physics, str(device).startswith("cuda"))
+    return f"{engine} (auto on {str(device).split(':')[0]})" if physics == "auto" else engine
+
+
 def device_name_problem(device: object) -> str | None:
     """Why ``device`` is no device name ('cpu', 'cuda' or 'cuda:N'), or None: checked before
     Warp loads (the CLIs) and when the worlds are built."""
@@ -77,12 +83,12 @@ def resolve_physics(physics: str, on_cuda: bool) -> str:
 
 @dataclass
 class SimConfig:
-    """Physics and PD settings. Defaults: 30 Hz control, 120 Hz physics, MuJoCo Warp."""
+    """Physics and PD settings. Defaults: 30 Hz control, 120 Hz physics, the faster engine of the device."""
 
-    # The engine that steps the worlds, by its registered name (articulation/engine.py): mujoco_warp,
-    # mujoco_c, or auto (AUTO_ENGINES: the faster one on each device).
+    # The engine that steps the worlds, by its registered name (ENGINES above): mujoco_warp, mujoco_c,
+    # or auto (AUTO_ENGINES: the faster one on each device).
     physics: str = "auto"
-    cpu_threads: int = 0  # mujoco_c: threads that step the worlds (0: every core this process may use)
+    cpu_threads: int = 0  # mujoco_c: threads that step the worlds (0: the thread policy, farm_warp/threads.py)
     control_hz: float = 30.0
     substeps: int = 4  # physics steps per control step (4: 120 Hz); must be even (state double-buffering)
     pd_mode: Literal["implicit", "explicit"] = "implicit"  # see farm_warp/kernels/pd.py
@@ -120,7 +126,8 @@ class SimConfig:
             raise ValueError(f"SimConfig.control_hz must be positive, got {self.control_hz}")
         if self.pd_mode not in ("implicit", "explicit"):
             raise ValueError(f"SimConfig.pd_mode must be 'implicit' or 'explicit', got {self.pd_mode!r}")
-        resolve_physics(self.physics, False)
+        if self.physics not in physics_names():  # the device is checked where the worlds are built
+            raise ValueError(f"SimConfig.physics must be one of {', '.join(physics_names())}, got {self.physics!r}")
         if self.cpu_threads < 0:
             raise ValueError(f"SimConfig.cpu_threads must be >= 0 (0: every core), got {self.cpu_threads}")
         if self.gain_scale < 0:

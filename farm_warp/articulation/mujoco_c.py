@@ -14,8 +14,6 @@ substep starts from zero acceleration instead of the last substep's.
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import warp as wp
 
@@ -23,10 +21,7 @@ from farm_warp.articulation.engine import EngineContext, PhysicsEngine
 from farm_warp.articulation.mujoco_warp import newton_mujoco_solver
 from farm_warp.articulation.step_graph import Segment
 from farm_warp.kernels import mujoco_state
-
-
-def default_threads() -> int:
-    return max(len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1, 1)
+from farm_warp.threads import cpu_threads
 
 
 class MuJoCoCStepper:
@@ -131,7 +126,7 @@ class MuJoCoCEngine(PhysicsEngine):
         self.solver = newton_mujoco_solver(ctx.model, cfg, use_mujoco_cpu=True, separate_worlds=True)
         explicit = cfg.pd_mode == "explicit"
         steps = 1 if explicit else cfg.substeps
-        threads = cfg.cpu_threads or default_threads()
+        threads = cfg.cpu_threads or cpu_threads()  # 0: the project's thread policy (farm_warp/threads.py)
         self.stepper = MuJoCoCStepper(self.solver.mj_model, ctx.num_worlds, cfg.physics_dt, steps, explicit, threads)
 
     def segments(self) -> list[Segment]:

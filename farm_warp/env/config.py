@@ -50,7 +50,8 @@ class Term:
     free_steps: int = 0
 
 
-def _term(weight: float, scale: float | None = None, free_steps: int = 0):
+def term(weight: float, scale: float | None = None, free_steps: int = 0):
+    """A RewardConfig field holding ``Term(weight, scale, free_steps)``."""
     return field(default_factory=lambda: Term(weight, scale, free_steps))
 
 
@@ -60,12 +61,12 @@ class RewardConfig:
     and the columns of ``info["reward_terms"]`` follow it). A term is a field of type Term here
     and a function of the same name in kernels/rewards.py (docs/extending.md)."""
 
-    pos: Term = _term(0.5, 100.0)  # body positions, mean squared error, m^2
-    rot: Term = _term(0.3, 10.0)  # body rotation angles, rad^2
-    vel: Term = _term(0.1, 0.5)  # body linear velocities, (m/s)^2
-    ang_vel: Term = _term(0.1, 0.1)  # body angular velocities, (rad/s)^2
-    root_height: Term = _term(0.2, 100.0)  # the root's height, m^2
-    power: Term = _term(1e-5, free_steps=5)  # PD power sum |tau qd|, W: off while PD settles after a reset
+    pos: Term = term(0.5, 100.0)  # body positions, mean squared error, m^2
+    rot: Term = term(0.3, 10.0)  # body rotation angles, rad^2
+    vel: Term = term(0.1, 0.5)  # body linear velocities, (m/s)^2
+    ang_vel: Term = term(0.1, 0.1)  # body angular velocities, (rad/s)^2
+    root_height: Term = term(0.2, 100.0)  # the root's height, m^2
+    power: Term = term(1e-5, free_steps=5)  # PD power sum |tau qd|, W: off while PD settles after a reset
 
     def terms(self) -> dict[str, Term]:
         """The terms by name, in the table's order."""

@@ -38,6 +38,7 @@ from farm_warp.kernels import rewards as reward_kernels
 from farm_warp.kernels import terrain as terrain_kernels
 from farm_warp.motion.library import MotionLibrary
 from farm_warp.motion.reference import Reference
+from farm_warp.utils.names import listed
 
 
 class TrackingEnv:
@@ -157,34 +158,52 @@ class TrackingEnv:
 
     # ------------------------------------------------------------------ public API
     def reset(
-        self, clips: torch.Tensor | None = None, times: torch.Tensor | None = None, speeds: torch.Tensor | None = None
+        self,
+        clips: torch.Tensor | None = None,
+        times: torch.Tensor | None = None,
+        speeds: torch.Tensor | None = None,
+        envs: torch.Tensor | None = None,
     ) -> dict[str, torch.Tensor]:
-        """Reset every env: random episodes (clip by weight, start time, speed), or the given
-        clips (N,), start times (N,, default 0) and speeds (N,, default the fixed speed or 1)."""
-        n = self.num_envs
-        self._mask_all()
+        """Reset every env, or the envs ``envs`` (indices; the others go on untouched): random
+        episodes (clip by weight, start time, speed), or the given clips, start times (default 0)
+        and speeds (default the fixed speed or 1), one of each per env reset."""
+        ids = self._env_ids(envs)
+        k = int(ids.numel())
+        mask = wp.to_torch(self._reset_mask)
+        mask.zero_()
+        mask[ids] = True
         if clips is None:
             if times is not None or speeds is not None:
                 raise ValueError("reset(times=..., speeds=...) needs clips=... too")
             self._reset_kernels(random_starts=True)
         else:
-            clips = torch.as_tensor(clips, device=self.torch_device).long()
-            if clips.shape != (n,) or int(clips.min()) < 0 or int(clips.max()) >= self.motions.num_clips:
-                raise ValueError(f"clips must be {n} clip indices in [0, {self.motions.num_clips})")
+            dev = self.torch_device
+            clips = torch.as_tensor(clips, device=dev).long()
+            if clips.shape != (k,) or int(clips.min()) < 0 or int(clips.max()) >= self.motions.num_clips:
+                raise ValueError(f"clips must be {k} clip indices in [0, {self.motions.num_clips})")
             fixed = self.config.fixed_speed or 1.0
-            times = torch.zeros(n, device=self.torch_device) if times is None else torch.as_tensor(times)
-            speeds = torch.full((n,), fixed, device=self.torch_device) if speeds is None else torch.as_tensor(speeds)
-            if times.shape != (n,) or not torch.isfinite(times).all() or (times < 0).any():
-                raise ValueError(f"times must be {n} finite start times >= 0 (s)")
-            if speeds.shape != (n,) or not torch.isfinite(speeds).all() or (speeds <= 0).any():
-                raise ValueError(f"speeds must be {n} positive playback speeds")
-            wp.to_torch(self._clip).copy_(clips.int())
-            wp.to_torch(self._time).copy_(times.to(self.torch_device, torch.float32))
-            wp.to_torch(self._speed).copy_(speeds.to(self.torch_device, torch.float32))
-            wp.to_torch(self._step).zero_()
+            times = torch.zeros(k, device=dev) if times is None else torch.as_tensor(times, device=dev)
+            speeds = torch.full((k,), fixed, device=dev) if speeds is None else torch.as_tensor(speeds, device=dev)
+            if times.shape != (k,) or not torch.isfinite(times).all() or (times < 0).any():
+                raise ValueError(f"times must be {k} finite start times >= 0 (s)")
+            if speeds.shape != (k,) or not torch.isfinite(speeds).all() or (speeds <= 0).any():
+                raise ValueError(f"speeds must be {k} positive playback speeds")
+            wp.to_torch(self._clip)[ids] = clips.int()
+            wp.to_torch(self._time)[ids] = times.float()
+            wp.to_torch(self._speed)[ids] = speeds.float()
+            wp.to_torch(self._step)[ids] = 0
             self._reset_kernels(random_starts=False)
         self._observe()
         return self.obs
+
+    def _env_ids(self, envs) -> torch.Tensor:
+        n = self.num_envs
+        if envs is None:
+            return torch.arange(n, device=self.torch_device)
+        ids = torch.as_tensor(envs, device=self.torch_device).long().flatten()
+        if ids.numel() == 0 or int(ids.min()) < 0 or int(ids.max()) >= n or ids.unique().numel() != ids.numel():
+            raise ValueError(f"envs must be distinct env indices in [0, {n}), got {ids.tolist()[:16]}")
+        return ids
 
     def step(self, actions: torch.Tensor):
         """Apply actions (N, 69) in [-1, 1]; returns obs, reward, terminated, truncated, info."""
@@ -200,10 +219,15 @@ class TrackingEnv:
 
     def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
         arrays = self._persistent_arrays()
-        if set(state) != set(arrays):
+        # An env state saved before the action history was kept: the history starts at zero.
+        missing = set(arrays) - set(state) if set(state) | {"previous_actions"} == set(arrays) else set()
+        if set(state) | missing != set(arrays):
             raise ValueError(f"env state keys {sorted(state)} do not match {sorted(arrays)}")
         for k, a in arrays.items():
             view = wp.to_torch(a)
+            if k in missing:
+                view.zero_()
+                continue
             if tuple(state[k].shape) != tuple(view.shape):
                 raise ValueError(
                     f"env state {k}: shape {tuple(state[k].shape)}, this env has {tuple(view.shape)} "
@@ -285,10 +309,10 @@ class TrackingEnv:
                 outputs=[b.env_bin, b.entries, b.failures],
                 device=dev,
             )
-        wp.launch(
+        wp.launch(  # the next step's previous actions (a kernel: captured with the step on cpu and cuda)
             ep.keep_actions,
             dim=(n, sk.NUM_DOFS),
-            inputs=[self.art.arrays.actions, self._reset_mask],
+            inputs=[self.art.arrays.actions],
             outputs=[self._previous_actions],
             device=dev,
         )
@@ -319,7 +343,7 @@ class TrackingEnv:
         self, random_starts: bool, height_offset: float | None = None, keep_origin: bool = False
     ) -> None:
         """Start new episodes in the envs whose reset mask is set (all launches, no host work):
-        their reference state written into the worlds, once."""
+        their reference state written into the worlds, once, and their action history cleared."""
         n, dev = self.num_envs, self.device
         if random_starts:
             wp.launch(
@@ -358,7 +382,7 @@ class TrackingEnv:
                 COORDS_PER_WORLD,
                 DOFS_PER_WORLD,
             ],
-            outputs=[self._origin, arrays.joint_q, arrays.joint_qd],
+            outputs=[self._origin, arrays.joint_q, arrays.joint_qd, self._previous_actions],
             device=dev,
         )
         ref.place_now(self._reset_mask)
@@ -424,10 +448,7 @@ class TrackingEnv:
                 self.nonfinite_action_steps += bad.sum()
             elif bad.any():
                 envs = bad.nonzero().flatten().tolist()
-                raise ValueError(
-                    f"actions contain NaN or inf in envs {envs[:16]}{'...' if len(envs) > 16 else ''}; "
-                    "nothing was simulated"
-                )
+                raise ValueError(f"actions contain NaN or inf in envs [{listed(envs, 16)}]; nothing was simulated")
 
     def _make_tracking_state(self) -> reward_kernels.TrackingState:
         """What the reward terms read: the worlds' arrays and the reference now (stable arrays, so
@@ -477,6 +498,7 @@ class TrackingEnv:
 
     def _persistent_arrays(self) -> dict[str, wp.array]:
         arrays = {f"episode.{i}": a for i, a in enumerate(self._episode_arrays())}
+        arrays["previous_actions"] = self._previous_actions  # the reward terms' action history
         arrays.update(self.art.persistent_arrays())
         return arrays
 

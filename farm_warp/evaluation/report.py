@@ -69,13 +69,18 @@ def _fmt(x: float, digits: int = 1) -> str:
     return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
 
 
-def markdown_table(summaries: dict[str, dict[str, dict]], speed: float) -> str:
-    """Rows: checkpoints; column groups: datasets then Total; Success (%), MPJPE_g, MPJPE_l (mm)."""
+def markdown_table(summaries: dict[str, dict[str, dict]], speed: float, engines: dict[str, str] | None = None) -> str:
+    """Rows: checkpoints; column groups: datasets then Total; Success (%), MPJPE_g, MPJPE_l (mm).
+    ``engines``: the physics each checkpoint ran on, named in the first line."""
     labels = list(summaries)
     groups = [g for g in next(iter(summaries.values())) if g != TOTAL] + [TOTAL]
     head = "| Method | " + " | ".join(f"{g} Succ ↑ | {g} MPJPE_g ↓ | {g} MPJPE_l ↓" for g in groups) + " |"
     sep = "|---|" + "---:|" * (3 * len(groups))
-    rows = [f"Evaluation at {speed:g}x playback; MPJPE in mm over successful clips.", "", head, sep]
+    ran = ""
+    if engines:
+        names = set(engines.values())
+        ran = f" on {names.pop()}" if len(names) == 1 else " on " + ", ".join(f"{k}: {v}" for k, v in engines.items())
+    rows = [f"Evaluation at {speed:g}x playback{ran}; MPJPE in mm over successful clips.", "", head, sep]
     for label in labels:
         s = summaries[label]
         cells = []
@@ -148,8 +153,9 @@ def write_clip_csv(results: list[ClipResult], path: Path) -> None:
     fields = [
         "clip",
         "dataset",
-        "frames",
-        "survived_frames",
+        "clip_frames",  # the clip's stored frames (as data import and inspect count them)
+        "steps",  # env steps played after the first frame (1/30 s each): clip_frames - 1 at 1x
+        "survived_steps",  # steps before MPJPE_g first exceeded 0.5 m (= steps on success)
         "success",
         "fell",
         "max_mpjpe_g_m",
@@ -169,6 +175,7 @@ def write_clip_csv(results: list[ClipResult], path: Path) -> None:
                 [
                     r.name,
                     r.dataset,
+                    r.clip_frames,
                     r.frames,
                     r.survived_frames,
                     int(r.success),

@@ -10,6 +10,7 @@ Frames are env steps (1/30 s of playback); at speed v each covers v/30 s of the 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,7 +36,7 @@ class ObservationMismatch(ValueError):
 class ClipResult:
     name: str
     dataset: str
-    frames: int
+    frames: int  # env steps played after the clip's first frame (each 1/30 s of playback)
     success: bool  # the paper's rule: global MPJPE never above 0.5 m
     fell: bool  # the pelvis reached the ground while the reference's did not (reported separately)
     max_mpjpe_g: float  # m
@@ -44,9 +45,10 @@ class ClipResult:
     vel_error: float  # mm/frame
     acc_error: float  # mm/frame^2
     mean_joint_speed: float  # m/s of the reference as played (x speed)
-    survived_frames: int  # frames before global MPJPE first exceeded 0.5 m (= frames on success)
+    survived_frames: int  # steps before global MPJPE first exceeded 0.5 m (= frames on success)
     expert_share: list[float] | None = None  # fraction of frames with 0, 1, ..., E active experts
     trace: dict[str, np.ndarray] = field(default_factory=dict)  # per-frame series of recorded clips
+    clip_frames: int = 0  # the clip's stored frames, as data import and inspect count them
 
     @property
     def survived_share(self) -> float:
@@ -84,10 +86,9 @@ def evaluation_env_config(base: EnvConfig, num_envs: int, speed: float) -> EnvCo
     )
 
 
-# Clips played in parallel by default. A chunk steps every env until its longest clip ends, and
-# a CPU pays for every env-step: there, small chunks of clips of like length (longest first)
-# waste little (on the 255-clip corpus, 16 envs step 1.6x its frames; one chunk of 255, 11x).
-# A GPU pays for a step, not an env-step, so it plays everything at once.
+# Clips played in parallel by default. Clips stream through the envs (an env that finishes its
+# clip takes the next, longest first), so every env-step plays a clip until the last few; a CPU
+# pays for every env-step, a GPU for a step, so a CPU plays few clips at a time, a GPU many.
 GPU_EVAL_ENVS = 1024
 CPU_EVAL_ENVS = 16
 
@@ -102,9 +103,10 @@ class ClipEvaluator:
     """Plays every clip of ``motions`` once from its first frame with deterministic actions.
 
     The env is built once (a few seconds on CPU) and reused by every :meth:`run`, so training
-    can evaluate every N iterations. ``max_envs`` clips run in parallel (default: up to 1024 on
-    a GPU, 16 on a CPU); more are chunked, longest clips first. A clip's result depends on its
-    chunk and env slot only by rounding (tests/test_evaluation.py)."""
+    can evaluate every N iterations. ``max_envs`` clips play at a time (default: up to 1024 on a
+    GPU, 16 on a CPU), streamed longest first: an env that finishes its clip takes the next. A
+    clip's result does not depend on which env plays it, or beside which clips
+    (tests/test_evaluation.py)."""
 
     def __init__(
         self, motions: MotionLibrary, device: str, env_config: EnvConfig | None = None, max_envs: int | None = None
@@ -128,21 +130,19 @@ class ClipEvaluator:
         was_training = policy.training if policy is not None else False
         if policy is not None:
             policy.eval()
-        results: dict[int, ClipResult] = {}
-        n = self.num_envs
-        # Clip i in env i when one chunk holds them all (the order matters only across chunks).
-        order = np.argsort(-frames, kind="stable").tolist() if n_clips > n else list(range(n_clips))
+        # Longest first: the stream then ends on short clips, the envs idle least. Clip i in env i
+        # when every clip has an env of its own.
+        order = np.argsort(-frames, kind="stable").tolist() if n_clips > self.num_envs else list(range(n_clips))
         bar = progress_bar(total=n_clips, desc=f"evaluating at {speed:g}x", unit="clip", disable=not progress)
         try:
-            for first in range(0, n_clips, n):
-                chunk = order[first : first + n]
-                played = play_clips(self.env, policy, self.motions, chunk, speed, record or set(), starts, frames)
-                results.update(zip(chunk, played, strict=True))
-                bar.update(len(chunk))
+            played = play_clips(
+                self.env, policy, self.motions, order, speed, record or set(), starts, frames, on_done=bar.update
+            )
         finally:
             bar.close()
             if policy is not None:
                 policy.train(was_training)
+        results = dict(zip(order, played, strict=True))
         return [results[c] for c in range(n_clips)]
 
 
@@ -188,12 +188,15 @@ def evaluate_clips(
     return evaluator.run(policy, speed, record, progress)
 
 
-class ChunkSums:
-    """What a chunk of clips accumulates per env on the device while it plays (one env per clip):
-    the error sums behind a ClipResult, and the actor's routing counts (``routes`` > 0)."""
+class SlotSums:
+    """What each env slot accumulates on the device while its clip plays: the error sums behind
+    a ClipResult, and the actor's routing counts (``routes`` > 0). A slot restarts when it takes
+    the next clip."""
+
+    FIELDS = ("mpjpe_g", "mpjpe_l", "max_g", "vel", "acc", "vel_frames", "acc_frames", "fell", "failing", "survived")
 
     def __init__(self, n: int, routes: int, sim: torch.Tensor, ref: torch.Tensor):
-        """``sim``, ``ref``: the body positions (n, 24, 3) at the clips' first frames."""
+        """``sim``, ``ref``: the body positions (n, 24, 3) at the slots' first frames."""
         dev = sim.device
         zeros = lambda: torch.zeros(n, device=dev)  # noqa: E731
         self.mpjpe_g, self.mpjpe_l, self.max_g = zeros(), zeros(), zeros()  # m
@@ -202,10 +205,24 @@ class ChunkSums:
         self.failing = torch.zeros(n, dtype=torch.bool, device=dev)
         self.survived = torch.zeros(n, dtype=torch.long, device=dev)
         self.routes = torch.zeros(n, max(routes, 1), device=dev)
-        self._sim, self._ref = [sim], [ref]  # the last frames, for the velocity and acceleration errors
+        # The last two frames of each slot's clip, for the velocity and acceleration errors, and how
+        # many frames it has played (an acceleration needs two before the current one).
+        self._sim = [sim.clone(), sim.clone()]
+        self._ref = [ref.clone(), ref.clone()]
+        self._played = torch.zeros(n, device=dev)
+
+    def restart(self, slots: torch.Tensor, sim: torch.Tensor, ref: torch.Tensor) -> None:
+        """The slots ``slots`` start a new clip, at the frame ``sim`` / ``ref`` hold for them."""
+        for name in self.FIELDS:
+            getattr(self, name)[slots] = 0
+        self.routes[slots] = 0
+        self._played[slots] = 0
+        for history, now in ((self._sim, sim), (self._ref, ref)):
+            history[0][slots] = now[slots]
+            history[1][slots] = now[slots]
 
     def add(self, live: torch.Tensor, info: dict, sim: torch.Tensor, ref: torch.Tensor, route=None) -> None:
-        """One frame: ``live`` (n,) float, 1 for the envs whose clip still plays; ``info``: the
+        """One frame: ``live`` (n,) float, 1 for the slots whose clip still plays; ``info``: the
         env's step metrics (MPJPE as the env measures it); ``sim`` / ``ref``: body positions."""
         g, l = info["mpjpe_g"], info["mpjpe_l"]
         self.mpjpe_g += g * live
@@ -214,26 +231,32 @@ class ChunkSums:
         self.failing |= g > FAIL_MPJPE
         self.survived += ((live > 0) & ~self.failing).long()
         self.fell |= (live > 0) & (sim[:, 0, 2] < FALL_PELVIS) & (ref[:, 0, 2] > REF_UPRIGHT)
-        self.vel += velocity_error(torch.stack([self._sim[-1], sim]), torch.stack([self._ref[-1], ref]))[0] * live
+        previous, before = self._sim[1], self._sim[0]
+        previous_ref, before_ref = self._ref[1], self._ref[0]
+        self.vel += velocity_error(torch.stack([previous, sim]), torch.stack([previous_ref, ref]))[0] * live
         self.vel_frames += live
-        if len(self._sim) >= 2:
-            window = (torch.stack([*self._sim, sim]), torch.stack([*self._ref, ref]))
-            self.acc += acceleration_error(*window)[0] * live
-            self.acc_frames += live
-        self._sim, self._ref = [self._sim[-1], sim], [self._ref[-1], ref]
+        accelerating = live * (self._played >= 1)
+        window = (torch.stack([before, previous, sim]), torch.stack([before_ref, previous_ref, ref]))
+        self.acc += acceleration_error(*window)[0] * accelerating
+        self.acc_frames += accelerating
+        self._sim, self._ref = [previous, sim], [previous_ref, ref]
+        self._played += live
         if route is not None:
             self.routes.scatter_add_(1, route[:, None], live[:, None])
 
+    def row(self, slot: int) -> dict[str, torch.Tensor]:
+        """The sums of one slot (device tensors: read when every clip has played)."""
+        return {name: getattr(self, name)[slot].clone() for name in (*self.FIELDS, "routes")}
+
 
 class ClipTrace:
-    """The per-frame series of one recorded clip (env ``i``): MPJPE_g, the actor's route, and the
-    simulated and reference body poses."""
+    """The per-frame series of one recorded clip (in env slot ``i``): MPJPE_g, the actor's route,
+    and the simulated and reference body poses."""
 
     def __init__(self, env: TrackingEnv, i: int):
         self.i = i
-        self.series: dict[str, list] = {
-            k: [] for k in ("mpjpe_g", "experts", "sim_pos", "ref_pos", "sim_quat", "ref_quat")
-        }
+        names = ("mpjpe_g", "experts", "sim_pos", "ref_pos", "sim_quat", "ref_quat")
+        self.series: dict[str, list] = {k: [] for k in names}
         self._poses(env)
 
     def _poses(self, env: TrackingEnv) -> None:
@@ -260,29 +283,47 @@ def play_clips(
     env: TrackingEnv,
     policy: ActorCritic | None,
     motions: MotionLibrary,
-    chunk: list[int],
+    clips: list[int],
     speed: float,
     record: set[str],
     start_frames: np.ndarray,
     last_frames: np.ndarray,
     generator: torch.Generator | None = None,
+    on_done: Callable[[int], None] | None = None,
 ) -> list[ClipResult]:
-    """The clips ``chunk`` (indices into ``motions``, at most ``env.num_envs``) played in ``env``,
-    each from its ``start_frames`` entry (from the reference state there) to its ``last_frames``
-    entry (both per clip of ``motions``); a result's ``frames`` counts the frames played. With a
-    ``generator`` the actions sample the policy's exploration noise instead of taking its mean
-    (diagnostics; the evaluation is deterministic)."""
-    frames_left = last_frames - start_frames
-    n = env.num_envs
-    dev = env.torch_device
-    played = chunk + [chunk[0]] * (n - len(chunk))  # pad with a repeated clip
-    steps = torch.as_tensor(frames_left[played], device=dev)
-    times = torch.as_tensor(start_frames[played], device=dev).float() * (env.dt * speed)
-    obs = env.reset(clips=torch.tensor(played, device=dev), times=times, speeds=torch.full((n,), speed, device=dev))
+    """The clips ``clips`` (indices into ``motions``, any number) played in ``env``'s slots as a
+    stream: each slot plays a clip from its ``start_frames`` entry (from the reference state there)
+    to its ``last_frames`` entry (both per clip of ``motions``), then takes the next clip of the
+    list, so every env-step plays a clip while clips remain. Results in the order of ``clips``; a
+    result's ``frames`` counts the frames played. ``on_done(k)``: k clips finished (progress).
+    With a ``generator`` the actions sample the policy's exploration noise instead of taking its
+    mean (diagnostics; the evaluation is deterministic)."""
+    n, dev = env.num_envs, env.torch_device
+    frames_left = (last_frames - start_frames)[clips]
     routes = policy.actor.routes if policy is not None else 0
-    sums = ChunkSums(n, routes, env.art.body_pos.clone(), env.now.torch["pos"][:, 0].clone())
-    traces = [ClipTrace(env, i) for i, c in enumerate(chunk) if motions.clips[c].name in record]
-    for t in range(1, int(steps.max()) + 1):
+    # Slot s plays clips[order[s]] first; the queue holds the rest, in order.
+    first = list(range(min(n, len(clips))))
+    queue = list(range(len(first), len(clips)))
+    slot_item = first + [first[0]] * (n - len(first))  # idle slots replay a clip, unread
+    playing = np.array([s < len(first) for s in range(n)])
+
+    def start(slots: list[int], items: list[int]) -> None:
+        picked = [clips[i] for i in items]
+        times = torch.as_tensor(start_frames[picked], device=dev).float() * (env.dt * speed)
+        env.reset(
+            clips=torch.tensor(picked, device=dev),
+            times=times,
+            speeds=torch.full((len(slots),), speed, device=dev),
+            envs=torch.tensor(slots, device=dev) if len(slots) < n else None,
+        )
+
+    start(list(range(n)), slot_item)
+    sums = SlotSums(n, routes, env.art.body_pos.clone(), env.now.torch["pos"][:, 0].clone())
+    traces = {s: ClipTrace(env, s) for s in range(len(first)) if motions.clips[clips[s]].name in record}
+    played = np.zeros(n, dtype=np.int64)
+    done: dict[int, tuple[dict, dict]] = {}  # item -> (sums row, trace arrays)
+    obs = env.obs
+    while len(done) < len(clips):
         route = None
         if policy is None:
             obs, _, _, _, info = env.step_reference()
@@ -290,35 +331,52 @@ def play_clips(
             actions, _, _, aux = policy.act(obs, deterministic=generator is None, generator=generator)
             obs, _, _, _, info = env.step(actions)
             route = policy.actor.route(aux) if routes else None
-        live = (steps >= t).float()
+        played += playing
+        live = torch.as_tensor(playing, dtype=torch.float32, device=dev)
         sums.add(live, info, env.art.body_pos.clone(), env.now.torch["pos"][:, 0].clone(), route)
-        for trace in traces:
-            if steps[trace.i] >= t:
-                trace.add(env, route)
-    recorded = {trace.i: trace.arrays() for trace in traces}
-    return [clip_result(motions, c, speed, i, steps, sums, routes, recorded.get(i, {})) for i, c in enumerate(chunk)]
+        for trace in traces.values():
+            trace.add(env, route)
+        finished = [s for s in range(n) if playing[s] and played[s] >= frames_left[slot_item[s]]]
+        for s in finished:
+            recorded = traces.pop(s).arrays() if s in traces else {}
+            done[slot_item[s]] = (sums.row(s), recorded)
+            playing[s] = False
+        if on_done is not None and finished:
+            on_done(len(finished))
+        nxt = [(s, queue.pop(0)) for s in finished if queue]
+        if nxt:
+            slots, items = [s for s, _ in nxt], [i for _, i in nxt]
+            start(slots, items)
+            index = torch.tensor(slots, device=dev)
+            sums.restart(index, env.art.body_pos.clone(), env.now.torch["pos"][:, 0].clone())
+            for s, i in nxt:
+                slot_item[s], playing[s], played[s] = i, True, 0
+                if motions.clips[clips[i]].name in record:
+                    traces[s] = ClipTrace(env, s)
+    return [clip_result(motions, clips[i], speed, int(frames_left[i]), *done[i], routes) for i in range(len(clips))]
 
 
 def clip_result(
-    motions: MotionLibrary, c: int, speed: float, i: int, steps: torch.Tensor, sums: ChunkSums, routes: int, trace: dict
+    motions: MotionLibrary, c: int, speed: float, steps: int, sums: dict, trace: dict, routes: int
 ) -> ClipResult:
-    """Env ``i``'s sums as clip ``c``'s result."""
+    """A slot's sums (``SlotSums.row``) after clip ``c`` played ``steps`` frames, as its result."""
     info = motions.clips[c]
-    f = float(steps[i].clamp_min(1))
-    max_g = float(sums.max_g[i])
+    f = float(max(steps, 1))
+    max_g = float(sums["max_g"])
     return ClipResult(
         name=info.name,
         dataset=info.dataset,
-        frames=int(steps[i]),
+        frames=steps,
         success=bool(max_g <= FAIL_MPJPE),
-        fell=bool(sums.fell[i]),
+        fell=bool(sums["fell"]),
         max_mpjpe_g=max_g,
-        mpjpe_g=1000 * float(sums.mpjpe_g[i]) / f,
-        mpjpe_l=1000 * float(sums.mpjpe_l[i]) / f,
-        vel_error=1000 * float(sums.vel[i]) / max(float(sums.vel_frames[i]), 1.0),
-        acc_error=1000 * float(sums.acc[i]) / max(float(sums.acc_frames[i]), 1.0),
+        mpjpe_g=1000 * float(sums["mpjpe_g"]) / f,
+        mpjpe_l=1000 * float(sums["mpjpe_l"]) / f,
+        vel_error=1000 * float(sums["vel"]) / max(float(sums["vel_frames"]), 1.0),
+        acc_error=1000 * float(sums["acc"]) / max(float(sums["acc_frames"]), 1.0),
         mean_joint_speed=float(frame_joint_speed(motions, c).mean()) * speed,
-        survived_frames=int(sums.survived[i]),
-        expert_share=(sums.routes[i] / f).tolist() if routes else None,
+        survived_frames=int(sums["survived"]),
+        expert_share=(sums["routes"] / f).tolist() if routes else None,
         trace=trace,
+        clip_frames=info.num_frames,
     )

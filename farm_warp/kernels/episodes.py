@@ -16,10 +16,10 @@ def advance_time(env_speed: wp.array[float], dt: float, env_time: wp.array[float
 
 
 @wp.kernel
-def keep_actions(actions: wp.array2d[float], reset_mask: wp.array[wp.bool], previous: wp.array2d[float]):
-    """This step's actions as the next step's previous ones (zero where an episode starts anew)."""
+def keep_actions(actions: wp.array2d[float], previous: wp.array2d[float]):
+    """This step's actions as the next step's previous ones (a reset then clears its envs' rows)."""
     i, j = wp.tid()
-    previous[i, j] = wp.where(reset_mask[i], 0.0, actions[i, j])
+    previous[i, j] = actions[i, j]
 
 
 @wp.kernel
@@ -156,9 +156,11 @@ def write_reset_state(
     env_origin: wp.array[wp.vec3],
     joint_q: wp.array[float],
     joint_qd: wp.array[float],
+    previous_actions: wp.array2d[float],
 ):
     """Reference state initialisation: the simulated state of masked envs := the reference's,
-    written into the worlds' joint arrays.
+    written into the worlds' joint arrays; their previous actions (the reward's action history)
+    are zero.
 
     ref_* is the reference at each env's start time in the clip's frame. ``origin_mode``: the
     episode stays where the clip is (ORIGIN_ZERO, flat ground), moves so the reference
@@ -194,3 +196,5 @@ def write_reset_state(
     for j in range(ref_q.shape[1]):
         joint_q[c + 7 + j] = ref_q[i, j]
         joint_qd[d + 6 + j] = ref_qd[i, j]
+    for j in range(previous_actions.shape[1]):
+        previous_actions[i, j] = 0.0

@@ -128,17 +128,20 @@ def unknown_terms(names: tuple[str, ...]) -> list[str]:
     return [n for n in names if n not in MEASURES]
 
 
-@functools.cache
 def tracking_reward_kernel(names: tuple[str, ...]):
-    """The fused reward, termination and metrics kernel for the terms ``names`` (the table's order)."""
+    """The fused reward, termination and metrics kernel for the terms ``names`` (the table's order),
+    built once for each list of measure functions."""
     missing = unknown_terms(names)
     if missing:
         raise ValueError(
             f"reward terms {missing} have no measure: register a Warp function with @reward_term(name) "
             f"(kernels/rewards.py; registered: {', '.join(MEASURES)})"
         )
-    measures = tuple(MEASURES[n] for n in names)
+    return _fused_kernel(tuple(MEASURES[n] for n in names))
 
+
+@functools.cache
+def _fused_kernel(measures: tuple):
     @wp.kernel(module="unique")
     def tracking_reward(
         params: RewardParams,
@@ -171,6 +174,11 @@ def tracking_reward_kernel(names: tuple[str, ...]):
                     r_t = -params.term_weight[t] * e
             terms[i, t] = r_t
             total += r_t
+        finite = wp.isfinite(total)
+        if not finite:  # a state the physics lost (NaN): no reward, the episode terminates below
+            total = 0.0
+            for t in range(wp.static(len(measures))):
+                terms[i, t] = 0.0
         reward[i] = total
         # The metrics: MPJPE (global and root-relative) and the worst body's distance, which termination tests.
         root_p = wp.transform_get_translation(s.body_q[i * NUM_BODIES])
@@ -189,7 +197,7 @@ def tracking_reward_kernel(names: tuple[str, ...]):
         mpjpe_l[i] = l / n
         max_body_error[i] = worst
         fell = params.termination_distance > 0.0 and worst > params.termination_distance and step > params.grace_steps
-        term = fell or not wp.isfinite(total)
+        term = fell or not finite
         trunc = (not term) and (env_time[i] >= clip_duration[env_clip[i]] - 1.0e-6 or step >= params.max_episode_steps)
         terminated[i] = term
         truncated[i] = trunc

@@ -47,8 +47,8 @@ from farm_warp.motion.clip_cache import cached_clip, code_fingerprint
 from farm_warp.motion.fk import forward_kinematics as our_fk
 from farm_warp.motion.fk import lowest_point
 from farm_warp.motion.pose_fit import FitTargets, FitWeights, fit_pose
+from farm_warp.threads import one_torch_thread
 from farm_warp.utils.cli import Parser
-from farm_warp.utils.threads import one_torch_thread
 
 BODY = {name: i for i, name in enumerate(sk.BODY_NAMES)}
 # Bodies whose bone swings onto the source bone: body -> the child joint it points at.

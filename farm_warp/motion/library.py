@@ -18,6 +18,7 @@ import warp as wp
 from farm_warp import skeleton as sk
 from farm_warp.motion.clip import Clip, MotionFileError, make_clip
 from farm_warp.utils.io import atomic_path
+from farm_warp.utils.names import unknown
 
 FORMAT = "farm_warp.motion_library/1"
 FRAME_ARRAYS = {  # name -> trailing shape per frame
@@ -108,7 +109,7 @@ class MotionLibrary:
         index = {c.name: i for i, c in enumerate(self.clips)}
         missing = [n for n in names if n not in index]
         if missing:
-            raise ValueError(f"clips not in the motion library: {missing}")
+            raise ValueError(unknown("clips", missing, self.names, "in the motion library"))
         return self.subset([index[n] for n in names])
 
     def to(self, device: str) -> MotionLibrary:

@@ -8,6 +8,8 @@ from pathlib import Path
 
 from farm_warp.motion.library import MotionLibrary
 from farm_warp.motion.splits import read_split
+from farm_warp.utils.names import listed
+from farm_warp.utils.names import unknown as unknown_names
 
 
 def clip_names(items: list[str]) -> list[str]:
@@ -55,7 +57,7 @@ def select_clips(
             held_out = [n for n in names if split.label(n) == "validation"]
             if held_out:
                 raise ValueError(
-                    f"--clips names validation clips of {split_path}: {held_out[:8]} (train on the "
+                    f"--clips names validation clips of {split_path}: {listed(held_out, 8)} (train on the "
                     "split's training clips only)"
                 )
         else:
@@ -65,7 +67,7 @@ def select_clips(
         dropped = set(clip_names(skip))
         unknown = sorted(dropped - set(motions.names))
         if unknown:
-            raise ValueError(f"--skip-clips: not in the motions: {unknown}")
+            raise ValueError(f"--skip-clips: {unknown_names('clips', unknown, motions.names, 'in the motions')}")
         names = [n for n in (names if names is not None else motions.names) if n not in dropped]
         if not names:
             raise ValueError("--clips / --skip-clips leave no clip")

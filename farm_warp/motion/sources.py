@@ -15,10 +15,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from farm_warp.motion.clip import Clip, MotionFileError
-from farm_warp.motion.formats import format_of, formats_help, suffixes
+from farm_warp.motion.formats import FORMATS, format_of, formats_help, suffixes
 from farm_warp.motion.library import MotionLibrary
+from farm_warp.threads import one_torch_thread
 from farm_warp.utils.progress import progress_bar
-from farm_warp.utils.threads import one_torch_thread
 
 EMBEDDED = "embedded"
 
@@ -44,9 +44,12 @@ def find_motion_files(path: Path) -> list[Path]:
 def load_motion_file(path: Path) -> Clip:
     """One motion file as a clip on our humanoid, by its format (retargeted ones through the cache)."""
     fmt = format_of(path)
-    if fmt is None:
-        raise MotionFileError(path, f"unsupported file type {path.suffix!r} (expected {', '.join(suffixes())})")
-    return fmt.read(path)
+    if fmt is not None:
+        return fmt.read(path)
+    of_suffix = [f.help for f in FORMATS.values() if path.suffix.lower() in f.suffixes]
+    if of_suffix:  # the suffix is known, the content is not (a .txt without DeepMimic's JSON object)
+        raise MotionFileError(path, f"not a {' or '.join(of_suffix)} file")
+    raise MotionFileError(path, f"unsupported file type {path.suffix!r} (expected {', '.join(suffixes())})")
 
 
 def import_motions(paths: list[Path], dataset: str | None = None, progress: bool = True) -> ImportReport:

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import TypeGuard
 
 from farm_warp.utils.io import write_text_atomic
+from farm_warp.utils.names import listed
 
 FORMAT = "farm_warp.split/1"
 
@@ -33,10 +34,9 @@ class Split:
         """Every listed clip must be among ``names`` (the loaded motions)."""
         missing = [n for n in self.train + self.validation if n not in set(names)]
         if missing:
-            more = f" and {len(missing) - 8} more" if len(missing) > 8 else ""
             raise ValueError(
                 f"{self.path or 'split'}: {len(missing)} clips are not in the motions given: "
-                f"{missing[:8]}{more} (same --motions as when the split was made?)"
+                f"{listed(missing, 8)} (same --motions as when the split was made?)"
             )
 
     def label(self, name: str) -> str | None:
@@ -49,7 +49,7 @@ class Split:
     def __post_init__(self) -> None:
         overlap = sorted(set(self.train) & set(self.validation))
         if overlap:
-            raise ValueError(f"{self.path or 'split'}: clips in both train and validation: {overlap[:8]}")
+            raise ValueError(f"{self.path or 'split'}: clips in both train and validation: {listed(overlap, 8)}")
         self._train_set, self._validation_set = set(self.train), set(self.validation)
 
 

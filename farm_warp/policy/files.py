@@ -23,6 +23,7 @@ from farm_warp.policy.actor_critic import ActorCritic
 from farm_warp.policy.config import PolicyConfig
 from farm_warp.utils.configs import from_dict
 from farm_warp.utils.io import atomic_path
+from farm_warp.utils.names import listed
 
 FORMAT = "farm_warp.checkpoint/1"
 
@@ -45,9 +46,9 @@ def check_keys(own: dict[str, torch.Tensor], state: dict[str, torch.Tensor], wha
         return
     parts = []
     if missing:
-        parts.append(f"missing keys {missing[:12]}{' ...' if len(missing) > 12 else ''}")
+        parts.append(f"missing keys [{listed([repr(k) for k in missing])}]")
     if unexpected:
-        parts.append(f"unexpected keys {unexpected[:12]}{' ...' if len(unexpected) > 12 else ''}")
+        parts.append(f"unexpected keys [{listed([repr(k) for k in unexpected])}]")
     if shapes:
         parts.append(
             "shape mismatches "
@@ -179,7 +180,9 @@ def load_base_weights(policy: ActorCritic, state: dict[str, torch.Tensor], what:
     parts (FARM's experts and router) keep their initial weights. Raises BaseWeightsError naming
     every missing, unexpected or mis-shaped key."""
     module = policy.actor.base_module()
-    prefix = next(f"{name}." for name, m in policy.named_modules() if m is module)
+    prefix = next((f"{name}." for name, m in policy.named_modules() if m is module and name), None)
+    if prefix is None:
+        raise BaseWeightsError(f"{type(policy.actor).__name__}.base_module() is no submodule of the policy")
     base_actor = {prefix + k[len("actor.") :]: v for k, v in state.items() if k.startswith("actor.")}
     rest = {k: v for k, v in state.items() if not k.startswith("actor.")}
     own = policy.state_dict()

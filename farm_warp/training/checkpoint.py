@@ -56,7 +56,9 @@ def upgrade_config(config: dict) -> dict:
     table = {k: v for k, v in reward.items() if k not in old}
     for k in old:
         if k.startswith("w_"):
-            table[k[2:]] = {"weight": reward[k], "scale": reward.get("k_" + k[2:])}
+            if "k_" + k[2:] not in reward:
+                raise ValueError(f"reward weight {k} has no scale k_{k[2:]}")
+            table[k[2:]] = {"weight": reward[k], "scale": reward["k_" + k[2:]]}
     if "power_coef" in reward:
         table["power"] = {
             "weight": reward["power_coef"],

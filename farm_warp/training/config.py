@@ -7,11 +7,20 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from farm_warp.env import EnvConfig
-from farm_warp.policy.config import PolicyConfig
+from farm_warp.policy.config import MoEVariant, PolicyConfig
 from farm_warp.ppo.config import PPOConfig
 
 Stage = Literal["base", "farm"]
 MINING_SPEED = 1.25  # FARM mines the clips its base fails when played this much faster
+
+
+BUILT_IN_KINDS = ("tracker", "residual_moe")
+
+
+def stage_policy_kind(stage: Stage, variant: MoEVariant = "res_moe") -> str:
+    """The built-in policy a stage trains: the base tracker, or for FARM the residual MoE on it
+    (the fa_only ablation fine-tunes the base tracker itself)."""
+    return "residual_moe" if stage == "farm" and variant != "fa_only" else "tracker"
 
 
 @dataclass
@@ -50,7 +59,10 @@ class TrainConfig:
     stage: Stage = "base"
     preset: str = "small"  # which recipe of presets.py filled this config in; informational
     iterations: int = 30
-    checkpoint_every: int = 25
+    checkpoint_every: int = 25  # latest.pt every this many iterations (and when the run stops)
+    # ... and once this many minutes have passed since the last save, so that a kill loses at most
+    # about that much (a CPU's iterations take seconds); None: by iteration count only.
+    checkpoint_every_min: float | None = 1.0
     time_limit_min: float | None = None  # stop once this many minutes are trained (across resumes)
     keep_checkpoints: bool = False  # also keep iter_<n>.pt every checkpoint_every (default: latest and best)
     # Per-iteration decay of an average of the policy's weights (training/weight_average.py) that is
@@ -74,6 +86,10 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.stage must be 'base' or 'farm', got {self.stage!r}")
         if self.iterations < 1 or self.checkpoint_every < 1:
             raise ValueError("iterations and checkpoint_every must be >= 1")
+        if self.checkpoint_every_min is not None and not self.checkpoint_every_min > 0:
+            raise ValueError(
+                f"TrainConfig.checkpoint_every_min must be positive (or none), got {self.checkpoint_every_min}"
+            )
         if not 0.0 <= self.weight_average_decay < 1.0:
             raise ValueError(f"TrainConfig.weight_average_decay must lie in [0, 1), got {self.weight_average_decay}")
         if self.time_limit_min is not None and not self.time_limit_min > 0:
@@ -82,6 +98,12 @@ class TrainConfig:
         self.policy.validate()
         self.ppo.validate()
         self.evaluation.validate()
+        expected = stage_policy_kind(self.stage, self.policy.moe.variant)
+        if self.policy.kind in BUILT_IN_KINDS and self.policy.kind != expected:
+            raise ValueError(
+                f"the {self.stage} stage with variant {self.policy.moe.variant} trains policy.kind {expected}, "
+                f"not {self.policy.kind} (choose the variant with --variant)"
+            )
         if self.ppo.compile:
             from farm_warp.policy.kinds import actor_class  # torch: only where compiling is asked for
 

@@ -73,5 +73,15 @@ class RunLogger:
             self.tb.close()
 
 
+def last_logged_iteration(out_dir: Path) -> int | None:
+    """The last iteration a run directory's progress.csv holds (None: no rows)."""
+    path = Path(out_dir) / "progress.csv"
+    if not path.exists():
+        return None
+    with open(path, newline="") as f:
+        rows = [r for r in csv.reader(f)][1:]
+    return max((int(float(r[0])) for r in rows if r and r[0]), default=None)
+
+
 def _fmt(v):
     return f"{v:.6g}" if isinstance(v, float) else v

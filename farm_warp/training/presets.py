@@ -24,7 +24,7 @@ from farm_warp.articulation.config import SimConfig
 from farm_warp.env.config import FARM_SPEEDS, EnvConfig, StartBinsConfig, TerrainConfig, TerrainKind
 from farm_warp.policy.config import MoEConfig, MoEVariant, PolicyConfig
 from farm_warp.ppo.config import PPOConfig
-from farm_warp.training.config import EvalConfig, Stage, TrainConfig, set_seed
+from farm_warp.training.config import EvalConfig, Stage, TrainConfig, set_seed, stage_policy_kind
 
 
 def stage_speeds(stage: Stage) -> tuple[float, float]:
@@ -59,6 +59,7 @@ def paper(stage: Stage, num_envs: int | None = None, terrain: TerrainKind = "rou
             termination_distance=0.5 if terrain == "rough" else 0.25,
         ),
         policy=PolicyConfig(
+            kind=stage_policy_kind(stage),
             token_dim=512,
             encoder_hidden=(256, 256),
             terrain_hidden=(256, 256),
@@ -108,6 +109,7 @@ def fast(stage: Stage, num_envs: int | None = None, terrain: TerrainKind = "flat
             termination_distance=0.25,
         ),
         policy=PolicyConfig(
+            kind=stage_policy_kind(stage),
             token_dim=128,
             encoder_hidden=(256,),
             terrain_hidden=(128,),
@@ -175,11 +177,6 @@ def small(stage: Stage, num_envs: int | None = None, terrain: TerrainKind = "fla
 PRESETS: dict[str, Callable[..., TrainConfig]] = {"paper": paper, "fast": fast, "wide": wide, "small": small}
 
 
-def farm_policy_kind(variant: MoEVariant) -> str:
-    """The policy a FARM variant fine-tunes: the residual MoE, or (fa_only) the base tracker itself."""
-    return "tracker" if variant == "fa_only" else "residual_moe"
-
-
 def make_config(
     stage: Stage,
     preset: str,
@@ -196,7 +193,7 @@ def make_config(
         raise ValueError(f"unknown preset {preset!r}; choose from {', '.join(PRESETS)}")
     cfg = PRESETS[preset](stage, num_envs) if terrain is None else PRESETS[preset](stage, num_envs, terrain)
     cfg.policy.moe = dataclasses.replace(cfg.policy.moe, variant=variant)
-    cfg.policy.kind = farm_policy_kind(variant) if stage == "farm" else "tracker"
+    cfg.policy.kind = stage_policy_kind(stage, variant)
     cfg.ppo.bf16 = bf16
     set_seed(cfg, seed)
     if iterations is not None:

@@ -43,7 +43,9 @@ class RolloutStats:
         self.episode_return += reward
         sums.add("reward", reward.sum())
         sums.add("terms", info["reward_terms"].sum(0))
-        sums.add("mpjpe", info["mpjpe_g"].sum())
+        mpjpe = info["mpjpe_g"]  # NaN where the physics lost a state (terminated, reset at once)
+        sums.add("mpjpe", mpjpe.nansum())
+        sums.add("mpjpe_envs", torch.isfinite(mpjpe).float().sum())
         sums.add("done", done_f.sum())
         sums.add("success", (truncated & done).float().sum())
         sums.add("length", (info["episode_length"].float() * done_f).sum())
@@ -63,7 +65,8 @@ class RolloutStats:
         episodes = max(totals["done"], 1.0)
         values = {
             "train/reward": totals["reward"] / n,
-            "tracking/mpjpe_g_mm": 1000 * totals["mpjpe"] / n,
+            "tracking/mpjpe_g_mm": 1000 * totals["mpjpe"] / max(totals["mpjpe_envs"], 1.0),
+            "physics/lost_states": n - totals["mpjpe_envs"],  # env-steps whose state became NaN
             "episode/count": totals["done"],
             "episode/length": totals["length"] / episodes,
             "episode/success": totals["success"] / episodes,

@@ -123,6 +123,7 @@ class Trainer:
         self.resumable_stop = False  # stopped by stop_after_s, before the run's own end
         self._end: tuple | None = None  # (last iteration, start time, seconds allowed) while train() runs
         self._last_pass_full = True
+        self._last_save = time.perf_counter()  # when a checkpoint was last written (checkpoint_every_min)
 
     # ------------------------------------------------------------------ the loop
     def train(self, iterations: int | None = None, stop_after_s: float | None = None) -> dict[str, float]:
@@ -136,6 +137,7 @@ class Trainer:
             total=last, initial=self.iteration, desc=f"{self.cfg.stage} training", unit="it", disable=not self.progress
         )
         values: dict[str, float] = {}
+        self._last_save = time.perf_counter()
         try:
             if self._fresh_run and self.cfg.evaluation.every and self.last_eval_iteration != self.iteration:
                 self._evaluate_and_log()  # the starting policy: where the learning curve starts
@@ -144,7 +146,7 @@ class Trainer:
                 bar.set_postfix(self._postfix(values))
                 bar.update(1)
                 finished = self.stop_reason is not None or self.iteration == last
-                if self.iteration % self.cfg.checkpoint_every == 0 or finished or self._new_best:
+                if self.iteration % self.cfg.checkpoint_every == 0 or finished or self._new_best or self._save_due():
                     self.save()
         finally:
             bar.close()
@@ -152,6 +154,15 @@ class Trainer:
             if self.logger is not None:
                 self.logger.close()
         return {**self.last_eval, **values}
+
+    def _save_due(self) -> bool:
+        """Whether checkpoint_every_min has passed since the last save (rank 0's clock decides for
+        every rank: all of them take part in a save)."""
+        minutes = self.cfg.checkpoint_every_min
+        due = minutes is not None and time.perf_counter() - self._last_save >= 60.0 * minutes
+        if self.dist.enabled:
+            due = bool(self.dist.from_main({"due": torch.tensor(float(due), device=self.device)})["due"] > 0)
+        return due
 
     def _check_stop(self) -> None:
         """Inside train(): set ``stop_reason`` when this iteration is the last one."""
@@ -324,7 +335,8 @@ class Trainer:
         try:
             return self._save()
         finally:
-            self.checkpoint_seconds += time.perf_counter() - started
+            self._last_save = time.perf_counter()
+            self.checkpoint_seconds += self._last_save - started
 
     def _save(self) -> Path | None:
         per_rank = {

@@ -5,7 +5,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
+
+from farm_warp.utils.names import closest, did_you_mean, near_paths
 
 
 class Parser(argparse.ArgumentParser):
@@ -17,6 +20,11 @@ class Parser(argparse.ArgumentParser):
         super().__init__(*args, **kwargs)
 
     def error(self, message: str):
+        # argparse's "invalid choice: 'smal' (choose from ...)": name the closest choices too
+        bad = re.search(r"invalid choice: '([^']*)' \(choose from (.*)\)", message)
+        if bad:
+            choices = [c.strip().strip("'") for c in bad.group(2).split(",")]
+            message += did_you_mean(closest(bad.group(1), choices))
         print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
         sys.exit(2)
 
@@ -73,6 +81,19 @@ def add_physics_flag(p: argparse.ArgumentParser, default: str) -> None:
     p.add_argument("--physics", **physics_flag_options(default))
 
 
+def plugins_refused() -> bool:
+    """Load the user's plugins (farm_warp/registry.py: FARM_WARP_PLUGINS and entry points) before a
+    command builds its parser; whether one failed, said in one line. The caller then exits with 2."""
+    from farm_warp.registry import load_plugins
+
+    try:
+        load_plugins()
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return True
+    return False
+
+
 def refused_early(
     checkpoints: dict[str, list[str] | str | None] | None = None,
     motions: list[str] | None = None,
@@ -95,13 +116,14 @@ def _early_problem(checkpoints, motions, files, device) -> str | None:
     for flag, paths in (checkpoints or {}).items():
         for path in [paths] if isinstance(paths, str) else paths or []:
             if not Path(path).exists():
-                return f"{path}: no such checkpoint ({flag})"
+                return f"{path}: no such checkpoint ({flag}){did_you_mean(near_paths(path))}"
     for spec in motions or []:
         if spec != "embedded" and not Path(spec).exists():
-            return f"{spec}: no such file or folder (motion files, folders of them, a library .npz or 'embedded')"
+            near = did_you_mean(near_paths(spec) or closest(spec, ["embedded"]))
+            return f"{spec}: no such file or folder{near} (motion files, folders of them, a library .npz or 'embedded')"
     for flag, path in (files or {}).items():
         if path is not None and not Path(path).exists():
-            return f"{flag} {path}: no such file"
+            return f"{flag} {path}: no such file{did_you_mean(near_paths(path))}"
     if device is not None:
         from farm_warp.articulation.config import device_name_problem  # a plain dataclass module: no Warp
 
