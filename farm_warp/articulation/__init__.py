@@ -1,4 +1,5 @@
-"""The humanoid worlds: Newton model, MuJoCo Warp solver, PD control, torch views.
+"""The humanoid worlds: Newton model, PD control, torch views, stepped by a registered engine
+(MuJoCo Warp or MuJoCo's C engine, articulation/engine.py).
 
 ``SimConfig`` imports without Warp (configs are plain dataclasses); the worlds load on first use."""
 
