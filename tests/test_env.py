@@ -63,6 +63,7 @@ def test_reward_and_metrics_match_the_torch_reference(embedded_library, physics)
     cfg.sim.physics = physics
     cfg.reward.vel = Term(0.7, 2.0)  # off the defaults: the kernel's parameters come from the table
     cfg.reward.rot.scale = 3.0
+    cfg.reward.power.cap = 31e3  # W: random absolute targets give 29-39 kW here, so it binds for some envs
     env = TrackingEnv(cfg, embedded_library, "cpu")
     assert env.reward_terms == tuple(cfg.reward.terms()) == tuple(f.name for f in dataclasses.fields(cfg.reward))
     assert len(env.reward_terms) == env.info["reward_terms"].shape[1]
@@ -92,6 +93,19 @@ def test_reward_and_metrics_match_the_torch_reference(embedded_library, physics)
     torch.testing.assert_close(info["max_body_error"], worst, atol=1e-6, rtol=1e-5)
     power = env.reward_terms.index("power")
     assert (info["reward_terms"][:, power] < 0).any(), "the power penalty should be active after the first steps"
+    capped = env.art.power > cfg.reward.power.cap
+    assert capped.any() and not capped.all(), env.art.power  # the cap binds for some envs, not all
+    torch.testing.assert_close(info["reward_terms"][capped, power], torch.full((int(capped.sum()),), -0.31))
+
+
+def test_a_bad_reward_term_is_refused_by_name():
+    from farm_warp.env.config import RewardConfig
+
+    for name, bad in [("pos", Term(0.5, 100.0, cap=5.0)), ("power", Term(1e-5, cap=0.0)), ("vel", Term(-1.0, 0.5))]:
+        reward = dataclasses.replace(RewardConfig(), **{name: bad})
+        with pytest.raises(ValueError, match=f"RewardConfig.{name}: "):
+            reward.validate()
+    RewardConfig().validate()
 
 
 def test_a_reward_term_of_another_form_is_one_table_entry_and_one_function(embedded_library):

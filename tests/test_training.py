@@ -1,6 +1,7 @@
 """Training end to end on CPU: a real learning signal, exact resume, mining and FARM fine-tuning."""
 
 import csv
+import dataclasses
 import json
 from pathlib import Path
 
@@ -216,7 +217,8 @@ def test_configs_from_before_the_reward_table_load_with_the_same_reward():
     ckpt = load_checkpoint(Path(__file__).parents[1] / "checkpoints" / "base_fast.pt")
     assert "w_pos" in ckpt["config"]["env"]["reward"]
     reward = checkpoint_config(ckpt).env.reward
-    assert reward == RewardConfig()  # the defaults have not moved since
+    # the defaults have not moved since, but for the power penalty's cap (added later: None there)
+    assert reward == dataclasses.replace(RewardConfig(), power=Term(1e-5, None, 5))
     flat = {"w_pos": 0.7, "k_pos": 50.0, "power_coef": 2e-5, "power_free_steps": 3}
     assert upgrade_config({"env": {"reward": flat}})["env"]["reward"] == {
         "pos": {"weight": 0.7, "scale": 50.0},
@@ -224,7 +226,8 @@ def test_configs_from_before_the_reward_table_load_with_the_same_reward():
     }
     # the table with power beside it (written between the two)
     between = {"pos": {"weight": 0.7, "scale": 50.0}, "power_coef": 2e-5, "power_free_steps": 5}
-    assert upgrade_config({"env": {"reward": between}})["env"]["reward"]["power"] == Term(2e-5, None, 5).__dict__
+    power = upgrade_config({"env": {"reward": between}})["env"]["reward"]["power"]
+    assert power == {"weight": 2e-5, "scale": None, "free_steps": 5}
     cfg = checkpoint_config(ckpt)
     apply_overrides(cfg, ["env.reward.vel.weight=0.25"])
     assert cfg.env.reward.vel == Term(0.25, 0.5)

@@ -96,7 +96,10 @@ def reward(
     columns = []
     for name, t in cfg.terms().items():
         e = measured[name]
-        r = t.weight * torch.exp(-t.scale * e) if t.scale is not None else -t.weight * e
+        if t.scale is not None:
+            r = t.weight * torch.exp(-t.scale * e)
+        else:
+            r = -t.weight * (e if t.cap is None else torch.where(e > t.cap, torch.full_like(e, t.cap), e))
         counts = (episode_step > t.free_steps) | (t.free_steps == 0)
         columns.append(torch.where(counts, r, torch.zeros_like(r)))
     terms = torch.stack(columns, dim=1)

@@ -43,16 +43,19 @@ class TerrainConfig:
 class Term:
     """One reward term, measured by the Warp function registered under its name in the table
     (kernels/rewards.py, ``@reward_term``): ``weight * exp(-scale * e)`` of its error e, or with no
-    scale the penalty ``-weight * e``. Zero for an episode's first ``free_steps`` steps."""
+    scale the penalty ``-weight * min(e, cap)``. Zero for an episode's first ``free_steps`` steps."""
 
     weight: float
     scale: float | None = None
     free_steps: int = 0
+    # A penalty's bound per env and step (None: unbounded). A few envs whose physics blows up can
+    # otherwise outweigh every other env's reward in the batch (docs/recipe.md, "PD control").
+    cap: float | None = None
 
 
-def term(weight: float, scale: float | None = None, free_steps: int = 0):
-    """A RewardConfig field holding ``Term(weight, scale, free_steps)``."""
-    return field(default_factory=lambda: Term(weight, scale, free_steps))
+def term(weight: float, scale: float | None = None, free_steps: int = 0, cap: float | None = None):
+    """A RewardConfig field holding ``Term(weight, scale, free_steps, cap)``."""
+    return field(default_factory=lambda: Term(weight, scale, free_steps, cap))
 
 
 @dataclass
@@ -66,7 +69,9 @@ class RewardConfig:
     vel: Term = term(0.1, 0.5)  # body linear velocities, (m/s)^2
     ang_vel: Term = term(0.1, 0.1)  # body angular velocities, (rad/s)^2
     root_height: Term = term(0.2, 100.0)  # the root's height, m^2
-    power: Term = term(1e-5, free_steps=5)  # PD power sum |tau qd|, W: off while PD settles after a reset
+    # PD power sum |tau qd|, W: off while PD settles after a reset; at most 0.2 a step (20 kW,
+    # beyond which the corpus holds only physics blow-ups: docs/results.md)
+    power: Term = term(1e-5, free_steps=5, cap=2e4)
 
     def terms(self) -> dict[str, Term]:
         """The terms by name, in the table's order."""
@@ -78,6 +83,10 @@ class RewardConfig:
                 raise ValueError(
                     f"RewardConfig.{name}: weight, scale and free_steps must be >= 0 "
                     f"(a penalty is a term without a scale), got {t}"
+                )
+            if t.cap is not None and (t.scale is not None or not t.cap > 0):
+                raise ValueError(
+                    f"RewardConfig.{name}: cap bounds a penalty (a term without a scale) and must be > 0, got {t}"
                 )
 
 

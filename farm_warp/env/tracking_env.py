@@ -15,6 +15,7 @@ until the next step: copy what you keep.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import torch
@@ -480,6 +481,7 @@ class TrackingEnv:
         p.term_scale = wp.array([t.scale or 0.0 for t in terms], dtype=float, device=dev)
         p.term_shaped = wp.array([int(t.scale is not None) for t in terms], dtype=wp.int32, device=dev)
         p.term_free_steps = wp.array([t.free_steps for t in terms], dtype=wp.int32, device=dev)
+        p.term_cap = wp.array([math.inf if t.cap is None else t.cap for t in terms], dtype=float, device=dev)
         p.termination_distance = cfg.termination_distance or 0.0
         p.grace_steps, p.max_episode_steps, p.auto_reset = cfg.grace_steps, cfg.max_episode_steps, int(auto_reset)
         return p

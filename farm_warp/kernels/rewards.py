@@ -3,7 +3,7 @@
 The reward is a sum over the terms of env/config.py's RewardConfig table: a term named ``x``
 is measured by the Warp function registered as ``@reward_term("x")``, which returns its error
 (or penalty) e for env i from the :class:`TrackingState`; the table's entry says how e counts:
-``weight * exp(-scale * e)`` or, without a scale, ``-weight * e`` (kernel below). The kernel
+``weight * exp(-scale * e)`` or, without a scale, ``-weight * min(e, cap)`` (kernel below). The kernel
 for a table is built once with every term's function unrolled into it (``wp.static``).
 """
 
@@ -117,6 +117,7 @@ class RewardParams:
     term_scale: wp.array[float]
     term_shaped: wp.array[wp.int32]  # 1: weight exp(-scale e); 0: -weight e
     term_free_steps: wp.array[wp.int32]  # the term is 0 for an episode's steps 1..free_steps
+    term_cap: wp.array[float]  # a penalty's bound (inf: none)
     termination_distance: float  # <= 0 disables termination
     grace_steps: int
     max_episode_steps: int
@@ -171,7 +172,8 @@ def _fused_kernel(measures: tuple):
                 if params.term_shaped[t] != 0:
                     r_t = params.term_weight[t] * wp.exp(-params.term_scale[t] * e)
                 else:
-                    r_t = -params.term_weight[t] * e
+                    cap = params.term_cap[t]  # compared, not min(): a NaN stays NaN and terminates below
+                    r_t = -params.term_weight[t] * wp.where(e > cap, cap, e)
             terms[i, t] = r_t
             total += r_t
         finite = wp.isfinite(total)
