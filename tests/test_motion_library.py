@@ -121,3 +121,42 @@ def test_a_compact_library_file_is_small_and_loads_the_same_motion(embedded_libr
     for key in ("body_pos", "body_quat", "body_lin_vel", "body_ang_vel", "joint_q", "joint_qd"):
         a, b = library.frames[key].numpy(), again.frames[key].numpy()
         np.testing.assert_allclose(b, a, atol=2e-4 if key.endswith("vel") else 1e-5, err_msg=key)
+
+
+def test_hinge_angles_stay_in_the_joint_ranges_with_the_same_poses():
+    """A wrist turning three times about a hinge near gimbal lock: followed freely its angles would
+    wind past the joint's +-180 degrees (some corpus clips reached 27 rad, and a reset there blew the
+    physics up). The angles stay in range, every frame keeps its rotation, and the clip's hinge
+    velocities are the motion's, not a turn per frame where a track is moved into range."""
+    import torch
+
+    from farm_warp import skeleton as sk
+    from farm_warp.motion import rotations as rot
+    from farm_warp.motion.clip import continuous_hinge_angles, finite_difference, hinge_ranges, make_clip
+
+    t = 90
+    spin = torch.linspace(0.0, 6 * np.pi, t, dtype=torch.float64)
+    angles = torch.zeros(t, sk.NUM_BODIES - 1, 3, dtype=torch.float64)
+    wrist = sk.BODY_NAMES.index("R_Wrist") - 1
+    angles[:, wrist, 0] = spin
+    angles[:, wrist, 1] = np.radians(89.0)
+    angles[:, wrist, 2] = -0.5 * spin
+    local = rot.from_euler_xyz(angles)
+    q = continuous_hinge_angles(local)
+    lower, upper = hinge_ranges()
+    assert (q >= lower - 1e-9).all() and (q <= upper + 1e-9).all(), q.max()
+    back = rot.from_euler_xyz(torch.as_tensor(q).reshape(t, sk.NUM_BODIES - 1, 3))
+    assert rot.angle_between(back, local).max() < 1e-6
+    # an unbounded track of the same poses (as files imported before the ranges hold them)
+    free = angles.reshape(t, sk.NUM_DOFS).numpy()
+    root_pos, root_quat = np.zeros((t, 3)), np.tile([0.0, 0.0, 0.0, 1.0], (t, 1))
+    clip = make_clip("spin", "test", root_pos, root_quat, free, ground=False)
+    assert (clip.joint_q >= lower - 1e-6).all() and (clip.joint_q <= upper + 1e-6).all()
+    np.testing.assert_allclose(clip.joint_qd, finite_difference(free, 1 / 30), atol=1e-4)
+    from farm_warp.motion.fk import forward_kinematics
+
+    body_pos, body_quat = forward_kinematics(
+        torch.as_tensor(root_pos), torch.as_tensor(root_quat), torch.as_tensor(free)
+    )  # the free track's poses
+    np.testing.assert_allclose(clip.body_pos, body_pos.numpy(), atol=1e-5)
+    assert rot.angle_between(torch.as_tensor(clip.body_quat, dtype=torch.float64), body_quat).max() < 1e-5

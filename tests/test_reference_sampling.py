@@ -142,3 +142,22 @@ def test_time_output_is_the_clamped_motion_time(v):
     lib = _random_library(4)
     out = _sample(lib, [2], [0.1], [v], k_frames=5)
     np.testing.assert_allclose(out["time"][0], 0.1 + np.arange(5) * DT * v, rtol=1e-6)
+
+
+def test_hinge_angles_interpolate_the_short_way_across_a_turn():
+    """Between 3.0 and -3.0 rad (a track moved into its joint's range by a turn) the angle halfway is
+    pi, not 0; a step within half a turn interpolates exactly as before."""
+    from farm_warp.kernels.motion import sample_joints
+
+    q = np.zeros((2, sk.NUM_DOFS), np.float32)
+    q[0, :2], q[1, :2] = (3.0, 0.2), (-3.0, 0.4)
+    lib_q, lib_qd = wp.array(q), wp.array(np.zeros_like(q))
+    out_q, out_qd = wp.zeros((1, sk.NUM_DOFS), dtype=float), wp.zeros((1, sk.NUM_DOFS), dtype=float)
+    ints = lambda *v: wp.array(np.asarray(v, np.int32), dtype=wp.int32)  # noqa: E731
+    floats = lambda *v: wp.array(np.asarray(v, np.float32))  # noqa: E731
+    mask = wp.array([True], dtype=wp.bool)
+    inputs = [ints(0), ints(2), floats(30.0), lib_q, lib_qd, ints(0), floats(0.5 / 30.0), floats(1.0), mask, 0.0]
+    wp.launch(sample_joints, dim=(1, sk.NUM_DOFS), inputs=[*inputs, out_q, out_qd])
+    got = out_q.numpy()[0]
+    assert abs(got[0] - (3.0 + 0.5 * (2 * np.pi - 6.0))) < 1e-5, got[0]
+    assert abs(got[1] - 0.3) < 1e-7 and (got[2:] == 0).all()

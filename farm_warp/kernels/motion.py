@@ -90,7 +90,7 @@ def sample_joints(
     out_q: wp.array2d[float],
     out_qd: wp.array2d[float],
 ):
-    """Hinge angles (lerp) and velocities (lerp x v) at each env's time t + lead * v (lead in
+    """Hinge angles (lerp, the short way round) and velocities (lerp x v) at each env's time t + lead * v (lead in
     seconds of playback, clamped to the clip): one thread per (env, dof), for the envs in ``mask``."""
     i, j = wp.tid()
     if not mask[i]:
@@ -103,5 +103,9 @@ def sample_joints(
     f0 = lower_frame(n, f)
     a = f - float(f0)
     g0 = clip_start[c] + f0
-    out_q[i, j] = wp.lerp(lib_q[g0, j], lib_q[g0 + 1, j], a)
+    q0 = lib_q[g0, j]
+    q1 = lib_q[g0 + 1, j]
+    if wp.abs(q1 - q0) > wp.pi:  # a track moved into its joint's range by a whole turn: the short way
+        q1 = q1 - 2.0 * wp.pi * wp.round((q1 - q0) / (2.0 * wp.pi))
+    out_q[i, j] = wp.lerp(q0, q1, a)
     out_qd[i, j] = wp.lerp(lib_qd[g0, j], lib_qd[g0 + 1, j], a) * env_speed[i]

@@ -79,6 +79,39 @@ def finite_difference(x: np.ndarray, dt: float) -> np.ndarray:
     return np.gradient(x, dt, axis=0)
 
 
+def shortest_turn(d: np.ndarray) -> np.ndarray:
+    """Angle differences as the short way round, in [-pi, pi]; those already there are untouched
+    (bit for bit)."""
+    return np.where(np.abs(d) > np.pi, (d + np.pi) % (2 * np.pi) - np.pi, d)
+
+
+def angle_rate(q: np.ndarray, dt: float) -> np.ndarray:
+    """Hinge velocities (T, ...) of angle tracks, central differences (one-sided at the ends) each
+    taken the short way round: a track moved by whole turns into a joint's range (``into_range``)
+    keeps the velocity of the motion. Equal to ``finite_difference`` for a continuous track."""
+    if len(q) < 2:
+        return np.zeros_like(q)
+    out = np.empty_like(q)
+    out[0] = shortest_turn(q[1] - q[0]) / dt
+    out[-1] = shortest_turn(q[-1] - q[-2]) / dt
+    out[1:-1] = shortest_turn(q[2:] - q[:-2]) / (2 * dt)
+    return out
+
+
+def into_range(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Each hinge angle moved by the fewest whole turns into [lower, upper] (ranges at least a turn
+    wide): the same pose, with angles the joint can reach. Angles in range are untouched."""
+    two_pi = 2 * np.pi
+    q = np.where(q > upper, q - two_pi * np.ceil((q - upper) / two_pi), q)
+    return np.where(q < lower, q + two_pi * np.ceil((lower - q) / two_pi), q)
+
+
+def hinge_ranges() -> tuple[np.ndarray, np.ndarray]:
+    """The 69 hinges' lower and upper limits, radians."""
+    d = sk.dof_arrays()
+    return d["lower"], d["upper"]
+
+
 def angular_velocity(quat: np.ndarray, dt: float) -> np.ndarray:
     """World angular velocity of quaternion tracks (T, ..., 4), central differences."""
     q = torch.as_tensor(quat, dtype=torch.float64)
@@ -95,21 +128,25 @@ def continuous_hinge_angles(local_quat: torch.Tensor) -> np.ndarray:
     """Hinge angles (T, 69) of each body's rotation relative to its parent (T, 23, 4), continuous over time.
 
     Each rotation has two x-y-z angle triples, (a, b, c) and (a + pi, pi - b, c + pi), each
-    defined up to whole turns: per frame we keep the triple nearest the previous frame's,
-    so tracks never jump by 2 pi and stay smooth through b = +-90 degrees (a knee bent
-    past a right angle). The first frame starts from angles in (-pi, pi]."""
+    defined up to whole turns: per frame we keep the triple nearest the previous frame's among
+    those within the hinges' ranges, so tracks stay smooth through b = +-90 degrees (a knee bent
+    past a right angle) and never leave the range: near gimbal lock a and c may spin in opposite
+    directions, and followed freely they wound up to 27 rad on some corpus clips, where a reset
+    put the joint turns beyond its limit and the physics blew up. The first frame starts from
+    angles in (-pi, pi]."""
     t = local_quat.shape[0]
     target = rot.normalize(torch.as_tensor(local_quat, dtype=torch.float64))
     primary = rot.to_euler_xyz(target).numpy()
     alt = primary + np.array([np.pi, 0.0, np.pi])
     alt[..., 1] = np.pi - primary[..., 1]
+    lower, upper = (r.reshape(sk.NUM_BODIES - 1, 3) for r in hinge_ranges())
     two_pi = 2 * np.pi
     out = np.empty_like(primary)
-    out[0] = primary[0]
+    out[0] = into_range(primary[0], lower, upper)
     for i in range(1, t):
         prev = out[i - 1]
-        c0 = primary[i] + two_pi * np.round((prev - primary[i]) / two_pi)
-        c1 = alt[i] + two_pi * np.round((prev - alt[i]) / two_pi)
+        c0 = into_range(primary[i] + two_pi * np.round((prev - primary[i]) / two_pi), lower, upper)
+        c1 = into_range(alt[i] + two_pi * np.round((prev - alt[i]) / two_pi), lower, upper)
         pick = ((c1 - prev) ** 2).sum(-1, keepdims=True) < ((c0 - prev) ** 2).sum(-1, keepdims=True)
         out[i] = np.where(pick, c1, c0)
     return out.reshape(t, sk.NUM_DOFS)
@@ -138,6 +175,10 @@ def make_clip(
     for key, a in (("root_pos", root_pos), ("root_quat", root_quat), ("joint_q", joint_q)):
         check_finite(source, key, a)
     joint_q = np.asarray(joint_q, dtype=np.float64)
+    # Velocities from the track as given; angles within the hinges' ranges (the same poses), which
+    # clips imported before the ranges were kept need (a reset beyond a limit blows the physics up).
+    joint_qd = angle_rate(joint_q, 1.0 / fps)
+    joint_q = into_range(joint_q, *hinge_ranges())
     rp = torch.as_tensor(root_pos, dtype=torch.float64).clone()
     rq = rot.normalize(torch.as_tensor(root_quat, dtype=torch.float64))
     # Sign-continuous quaternions: interpolation between neighbours then never flips.
@@ -156,7 +197,7 @@ def make_clip(
         root_pos=f32(rp.numpy()),
         root_quat=f32(body_quat[:, 0].numpy()),
         joint_q=f32(joint_q),
-        joint_qd=f32(finite_difference(joint_q, dt)),
+        joint_qd=f32(joint_qd),
         body_pos=f32(body_pos.numpy()),
         body_quat=f32(body_quat.numpy()),
         body_lin_vel=f32(finite_difference(body_pos.numpy(), dt)),
