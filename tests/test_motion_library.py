@@ -126,8 +126,9 @@ def test_a_compact_library_file_is_small_and_loads_the_same_motion(embedded_libr
 def test_hinge_angles_stay_in_the_joint_ranges_with_the_same_poses():
     """A wrist turning three times about a hinge near gimbal lock: followed freely its angles would
     wind past the joint's +-180 degrees (some corpus clips reached 27 rad, and a reset there blew the
-    physics up). The angles stay in range, every frame keeps its rotation, and the clip's hinge
-    velocities are the motion's, not a turn per frame where a track is moved into range."""
+    physics up). The angles stay in range (within HINGE_MARGIN of the limits), every frame keeps its
+    rotation, and the clip's hinge velocities are the motion's, not a turn per frame where a track is
+    moved into range."""
     import torch
 
     from farm_warp import skeleton as sk
@@ -160,3 +161,9 @@ def test_hinge_angles_stay_in_the_joint_ranges_with_the_same_poses():
     )  # the free track's poses
     np.testing.assert_allclose(clip.body_pos, body_pos.numpy(), atol=1e-5)
     assert rot.angle_between(torch.as_tensor(clip.body_quat, dtype=torch.float64), body_quat).max() < 1e-5
+    # a track that only grazes its limit is left alone: the limit holds the joint there
+    graze = np.zeros((t, sk.NUM_DOFS))
+    graze[:, 0] = np.linspace(3.0, np.pi + 0.1, t)
+    assert np.array_equal(
+        make_clip("graze", "test", root_pos, root_quat, graze, ground=False).joint_q, graze.astype(np.float32)
+    )

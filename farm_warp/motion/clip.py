@@ -106,10 +106,16 @@ def into_range(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarra
     return np.where(q < lower, q + two_pi * np.ceil((lower - q) / two_pi), q)
 
 
-def hinge_ranges() -> tuple[np.ndarray, np.ndarray]:
-    """The 69 hinges' lower and upper limits, radians."""
+# How far a hinge track may run past its joint's limit before it is moved by a turn (or the other
+# angle triple is taken). A track that only grazes the limit (a deep squat's knee at pi + 0.06) is
+# best left alone: the limit holds the joint there, where a turn would ask it to swing round.
+HINGE_MARGIN = 0.5  # rad
+
+
+def hinge_ranges(margin: float = HINGE_MARGIN) -> tuple[np.ndarray, np.ndarray]:
+    """The 69 hinges' lower and upper limits, radians, widened by ``margin`` each way: where tracks stay."""
     d = sk.dof_arrays()
-    return d["lower"], d["upper"]
+    return d["lower"] - margin, d["upper"] + margin
 
 
 def angular_velocity(quat: np.ndarray, dt: float) -> np.ndarray:
@@ -129,7 +135,7 @@ def continuous_hinge_angles(local_quat: torch.Tensor) -> np.ndarray:
 
     Each rotation has two x-y-z angle triples, (a, b, c) and (a + pi, pi - b, c + pi), each
     defined up to whole turns: per frame we keep the triple nearest the previous frame's among
-    those within the hinges' ranges, so tracks stay smooth through b = +-90 degrees (a knee bent
+    those within the hinges' ranges (``hinge_ranges``), so tracks stay smooth through b = +-90 degrees (a knee bent
     past a right angle) and never leave the range: near gimbal lock a and c may spin in opposite
     directions, and followed freely they wound up to 27 rad on some corpus clips, where a reset
     put the joint turns beyond its limit and the physics blew up. The first frame starts from
