@@ -167,3 +167,19 @@ def test_hinge_angles_stay_in_the_joint_ranges_with_the_same_poses():
     assert np.array_equal(
         make_clip("graze", "test", root_pos, root_quat, graze, ground=False).joint_q, graze.astype(np.float32)
     )
+
+
+def test_a_library_file_with_wound_up_hinge_tracks_loads_them_in_range(embedded_library, tmp_path):
+    """A full (not compact) library written before the ranges were kept loads its hinge angles moved
+    into the ranges by whole turns, its velocities and body frames as stored."""
+    from farm_warp.motion.clip import hinge_ranges
+
+    frames = {k: v.copy() for k, v in embedded_library._np.items()}
+    frames["joint_q"][:, 0] += 4 * np.pi  # two whole turns: the same poses
+    path = MotionLibrary(frames, embedded_library.clips).save(tmp_path / "old.npz")
+    again = MotionLibrary.load(path)
+    lower, upper = hinge_ranges()
+    assert (again._np["joint_q"] >= lower - 1e-5).all() and (again._np["joint_q"] <= upper + 1e-5).all()
+    turns = (again._np["joint_q"] - embedded_library._np["joint_q"]) / (2 * np.pi)
+    np.testing.assert_allclose(turns, np.round(turns), atol=1e-5)  # whole turns apart: the same poses
+    assert np.array_equal(again._np["joint_qd"], embedded_library._np["joint_qd"])

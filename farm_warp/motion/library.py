@@ -16,7 +16,7 @@ import numpy as np
 import warp as wp
 
 from farm_warp import skeleton as sk
-from farm_warp.motion.clip import Clip, MotionFileError, make_clip
+from farm_warp.motion.clip import Clip, MotionFileError, hinge_ranges, into_range, make_clip
 from farm_warp.utils.io import atomic_path
 from farm_warp.utils.names import unknown
 
@@ -216,6 +216,8 @@ class MotionLibrary:
             clips = [ClipInfo(**c) for c in meta["clips"]]
             if meta.get("compact"):
                 frames = _derive_frames(frames, clips)
+            else:  # files written before the importers kept the hinge ranges: the same poses, in range
+                frames["joint_q"] = into_range(frames["joint_q"].astype(np.float64), *hinge_ranges())
             return cls(frames, clips, device)
         except (TypeError, KeyError, ValueError) as e:
             raise MotionFileError(path, f"inconsistent library ({e})") from None
