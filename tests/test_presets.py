@@ -1,4 +1,4 @@
-"""Each preset's values, pinned to the presets table of the README (so the two cannot drift), and
+"""Each preset's values, pinned to the presets table of docs/reference.md (so the two cannot drift), and
 what each preset must be: complete at construction, the stage's rules applied."""
 
 import dataclasses
@@ -9,7 +9,7 @@ import pytest
 
 from farm_warp.training.presets import PRESETS, make_config
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+TABLE_DOC = Path(__file__).resolve().parents[1] / "docs" / "reference.md"  # the presets table
 COLUMNS = (
     "preset",
     "stage",
@@ -35,7 +35,7 @@ def sci(x: float) -> str:
 
 
 def preset_row(name: str, stage: str) -> list[str]:
-    """A preset's row of the README table, from its config."""
+    """A preset's row of the presets table, from its config."""
     c = make_config(stage, name)
     p, e, o = c.policy, c.env, c.ppo
     pd = (
@@ -64,7 +64,7 @@ def preset_row(name: str, stage: str) -> list[str]:
 
 
 def readme_rows() -> list[list[str]]:
-    lines = README.read_text().splitlines()
+    lines = TABLE_DOC.read_text().splitlines()
     start = next(i for i, line in enumerate(lines) if line.startswith("| preset | stage |"))
     header = [c.strip() for c in lines[start].strip("|").split("|")]
     assert tuple(header) == COLUMNS, header
@@ -80,7 +80,7 @@ def test_the_readme_table_states_every_preset_as_the_code_builds_it():
     rows = readme_rows()
     assert [(r[0], r[1]) for r in rows] == [(n, s) for n in PRESETS for s in ("base", "farm")]
     for row in rows:
-        assert row == preset_row(row[0], row[1]), f"README presets table, {row[0]} / {row[1]}"
+        assert row == preset_row(row[0], row[1]), f"docs/reference.md presets table, {row[0]} / {row[1]}"
 
 
 @pytest.mark.parametrize("name", list(PRESETS))

@@ -221,7 +221,7 @@ class TrackingEnv:
     def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
         arrays = self._persistent_arrays()
         # An env state saved before the action history was kept: the history starts at zero.
-        missing = set(arrays) - set(state) if set(state) | {"previous_actions"} == set(arrays) else set()
+        missing = {"previous_actions"} - set(state)
         if set(state) | missing != set(arrays):
             raise ValueError(f"env state keys {sorted(state)} do not match {sorted(arrays)}")
         for k, a in arrays.items():

@@ -323,6 +323,7 @@ def play_clips(
     played = np.zeros(n, dtype=np.int64)
     done: dict[int, tuple[dict, dict]] = {}  # item -> (sums row, trace arrays)
     obs = env.obs
+    live = torch.as_tensor(playing, dtype=torch.float32, device=dev)  # rebuilt only when a slot changes
     while len(done) < len(clips):
         route = None
         if policy is None:
@@ -332,7 +333,6 @@ def play_clips(
             obs, _, _, _, info = env.step(actions)
             route = policy.actor.route(aux) if routes else None
         played += playing
-        live = torch.as_tensor(playing, dtype=torch.float32, device=dev)
         sums.add(live, info, env.art.body_pos.clone(), env.now.torch["pos"][:, 0].clone(), route)
         for trace in traces.values():
             trace.add(env, route)
@@ -353,6 +353,8 @@ def play_clips(
                 slot_item[s], playing[s], played[s] = i, True, 0
                 if motions.clips[clips[i]].name in record:
                     traces[s] = ClipTrace(env, s)
+        if finished:
+            live = torch.as_tensor(playing, dtype=torch.float32, device=dev)
     return [clip_result(motions, clips[i], speed, int(frames_left[i]), *done[i], routes) for i in range(len(clips))]
 
 

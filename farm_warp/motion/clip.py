@@ -183,7 +183,8 @@ def make_clip(
     joint_q = np.asarray(joint_q, dtype=np.float64)
     # Velocities from the track as given; angles within the hinges' ranges (the same poses), which
     # clips imported before the ranges were kept need (a reset beyond a limit blows the physics up).
-    joint_qd = angle_rate(joint_q, 1.0 / fps)
+    dt = 1.0 / fps
+    joint_qd = angle_rate(joint_q, dt)
     joint_q = into_range(joint_q, *hinge_ranges())
     rp = torch.as_tensor(root_pos, dtype=torch.float64).clone()
     rq = rot.normalize(torch.as_tensor(root_quat, dtype=torch.float64))
@@ -195,7 +196,6 @@ def make_clip(
         rp[:, 2] += shift
         body_pos[..., 2] += shift
     body_quat = _continuous(body_quat)
-    dt = 1.0 / fps
     f32 = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
     return Clip(
         name=name,

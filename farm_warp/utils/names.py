@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import difflib
 from collections.abc import Sequence
+from pathlib import Path
 
 
 def listed(names: Sequence[str], limit: int = 12) -> str:
@@ -28,14 +29,11 @@ def unknown(kind: str, names: Sequence[str], valid: Sequence[str], where: str = 
 
 def near_paths(path: str) -> list[str]:
     """Files and folders beside a missing ``path`` whose names are close to its name."""
-    from pathlib import Path
-
     p = Path(path)
-    parent = p.parent if str(p.parent) else Path(".")
-    if not parent.is_dir():
+    if not p.parent.is_dir():
         return []
-    siblings = {q.name: q for q in parent.iterdir() if not q.name.startswith(".")}
-    return [str(parent / name) if str(p.parent) not in ("", ".") else name for name in closest(p.name, list(siblings))]
+    siblings = [q.name for q in p.parent.iterdir() if not q.name.startswith(".")]
+    return [name if str(p.parent) == "." else str(p.parent / name) for name in closest(p.name, siblings)]
 
 
 def did_you_mean(options: Sequence[str]) -> str:
