@@ -2,7 +2,7 @@
 # FARM against its base on a GPU machine that may be taken back at any time (issue 11): mine the
 # clips the base fails at 1.25x, fine-tune a FARM variant on them in segments, evaluate both.
 #
-#   bash benchmarks/run_farm.sh mine                 the base plays the 46 clips at 1.25x -> runs/mine
+#   bash benchmarks/run_farm.sh mine                 the base plays the motions' (training) clips at 1.25x -> runs/mine
 #   bash benchmarks/run_farm.sh train VARIANT [MIN]  fine-tune on the mined clips for MIN minutes of this
 #                                                    segment (default: the whole 10-minute budget)
 #   bash benchmarks/run_farm.sh sweep VARIANT...     train each variant in turn for BUDGET minutes, within one
@@ -12,7 +12,10 @@
 #                                                    limit, set DEADLINE_S high)
 #   bash benchmarks/run_farm.sh eval VARIANT...      evaluate the base and each variant at 1.0x, 1.25x, 1.5x
 #
-# BASE (default checkpoints/base_fast.pt) is the base checkpoint. A variant's run continues from
+# BASE (default checkpoints/base_fast.pt) is the base checkpoint. MOTIONS (default: embedded and
+# $ASAP_DATA, the 46 clips) names the datasets, e.g. MOTIONS=corpus.npz; SPLIT (default none), e.g.
+# SPLIT=benchmarks/splits/corpus_v1.json, keeps its validation clips out of mining and training
+# (evaluated beside them) and makes eval score the mined clips and the split apart. A variant's run continues from
 # runs/farm_<variant> when it holds a checkpoint (same machine), else from the parts a previous
 # call brought back ($CARRY/farm_<variant>_latest.pt.part*), else it starts. Out ($OUT, default
 # bench_out/): mined_clips.json, farm_<variant>_latest.pt.part* (< 16 MB each; PARTS=0: none),
@@ -25,15 +28,20 @@ shift
 out=${OUT:-bench_out}
 carry=${CARRY:-.carry}
 base=${BASE:-checkpoints/base_fast.pt}
-motions=(embedded "${ASAP_DATA:-../shared/data/asap_smpl}")
+read -r -a motions <<< "${MOTIONS:-embedded ${ASAP_DATA:-../shared/data/asap_smpl}}"
+split=()
+[ -n "${SPLIT:-}" ] && split=(--split "$SPLIT")
 mkdir -p "$out" runs/logs
 export PYTHONUNBUFFERED=1 PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
+if [ "$what" != mine ] && [ ! -f runs/mine/mined_clips.json ] && [ -f "$carry/mined_clips.json" ]; then
+  mkdir -p runs/mine && cp "$carry/mined_clips.json" runs/mine/  # mined on another machine
+fi
 log() { tr '\r' '\n' | grep -v '^\s*$' > "runs/logs/$1.log"; }
 
 case $what in
   mine)
-    python -m farm_warp.train --stage mine --base-checkpoint "$base" --motions "${motions[@]}" --out runs/mine \
-      --quiet 2> >(log mine)
+    python -m farm_warp.train --stage mine --base-checkpoint "$base" --motions "${motions[@]}" "${split[@]}" \
+      --out runs/mine --quiet 2> >(log mine)
     cp runs/mine/mined_clips.json "$out/" ;;
   train)
     variant=${1:?usage: run_farm.sh train VARIANT [MIN]}
@@ -44,11 +52,8 @@ case $what in
       cat "$carry/farm_${variant}_latest.pt.part"* > "$run/checkpoints/latest.pt"
       cp "$carry/farm_${variant}_progress.csv" "$run/progress.csv" 2>/dev/null
     fi
-    if [ ! -f runs/mine/mined_clips.json ] && [ -f "$carry/mined_clips.json" ]; then
-      mkdir -p runs/mine && cp "$carry/mined_clips.json" runs/mine/
-    fi
     args=(--stage farm --base-checkpoint "$base" --clips runs/mine/mined_clips.json --motions "${motions[@]}"
-          --variant "$variant" --out "$run" --time-limit "${BUDGET:-10}")
+          "${split[@]}" --variant "$variant" --out "$run" --time-limit "${BUDGET:-10}")
     [ -f "$run/checkpoints/latest.pt" ] && args+=(--resume "$run")
     [ -n "$segment" ] && args+=(--stop-after "$segment")
     python -m farm_warp.train "${args[@]}" 2> >(log "farm_$variant")
@@ -78,11 +83,18 @@ case $what in
     [ $# -ge 1 ] || { echo "usage: run_farm.sh eval VARIANT..." >&2; exit 2; }
     checkpoints=(--checkpoint "$base")
     for variant in "$@"; do checkpoints+=(--checkpoint "runs/farm_$variant/checkpoints/best.pt"); done
+    sets=(all)  # with a split: the mined clips, then every clip with training and validation apart
+    [ ${#split[@]} -gt 0 ] && sets=(mined split)
     for speed in 1.0 1.25 1.5; do
-      python -m farm_warp.evaluate "${checkpoints[@]}" --motions "${motions[@]}" --speed "$speed" \
-        --out "runs/eval_$speed" 2> >(log "eval_$speed")
-      echo "== eval $speed: exit $?"
-      cat "runs/eval_$speed/compare.md" 2>/dev/null | head -n 30
+      for set in "${sets[@]}"; do
+        name=eval_$speed; [ ${#split[@]} -gt 0 ] && name=eval_${set}_$speed
+        clips=(); [ "$set" = mined ] && clips=(--clips runs/mine/mined_clips.json)
+        [ "$set" = split ] && clips=("${split[@]}")
+        python -m farm_warp.evaluate "${checkpoints[@]}" --motions "${motions[@]}" "${clips[@]}" \
+          --speed "$speed" --out "runs/$name" 2> >(log "$name")
+        echo "== $name: exit $?"
+        cat "runs/$name/compare.md" 2>/dev/null | head -n 30
+      done
     done ;;
   *) echo "unknown step $what" >&2; exit 2 ;;
 esac
