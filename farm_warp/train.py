@@ -318,6 +318,8 @@ def run(args, dist, device: str | None) -> int:
         )
     cfg, specs, start, out = run_config(args, device, out)
     motions, validation = run_motions(args, specs, start, device, progress)
+    resumed = start is not None and start.mode == "resume"
+    split = args.split or (start.checkpoint.get("split_file") if resumed else None)
     if dist.is_main:
         ranks = f" x {dist.world_size} processes" if dist.enabled else ""
         held = f" (+ {validation.num_clips} validation clips)" if validation is not None else ""
@@ -341,6 +343,7 @@ def run(args, dist, device: str | None) -> int:
             progress=progress,
             dist=dist,
             validation=validation,
+            split_file=split,
         )
     values = trainer.train(stop_after_s=60.0 * args.stop_after if args.stop_after else None)
     if dist.is_main:
@@ -353,7 +356,7 @@ def run(args, dist, device: str | None) -> int:
         )
         why = trainer.stop_reason or f"iteration {trainer.iteration}"
         print(f"done ({why}): {headline}; checkpoints in {out / 'checkpoints'} (latest.pt, best.pt)")
-        print(next_commands(cfg.stage, out, specs, trainer.base_checkpoint_path, trainer.resumable_stop, args.split))
+        print(next_commands(cfg.stage, out, specs, trainer.base_checkpoint_path, trainer.resumable_stop, split))
     return 0
 
 

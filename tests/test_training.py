@@ -617,6 +617,10 @@ def test_split_from_the_cli(tmp_path, capsys):
     assert [m["name"] for m in ckpt["motion_manifest"]] == ["walk", "jump"]
     assert [m["name"] for m in ckpt["validation_manifest"]] == ["punch"]
     assert "val/success" in ckpt["eval"]
+    capsys.readouterr()
+    assert train_cli.main(["--resume", str(run), "--iterations", "2", "--quiet"]) == 0
+    mine = [line for line in capsys.readouterr().out.splitlines() if "--stage mine" in line]
+    assert mine and mine[0].endswith(f"--split {split}")  # a resumed run still mines its training clips only
     assert train_cli.main(["--split", str(split), "--clips", "punch", "--quiet"]) == 2
     assert "--clips names validation clips" in capsys.readouterr().err
     assert (

@@ -48,16 +48,19 @@ class Trainer:
         progress: bool = True,
         dist: Dist = SINGLE,
         validation: MotionLibrary | None = None,
+        split_file: str | None = None,
     ):
         """``start``: a new run (None), or one from a checkpoint (checkpoint.Start: resume it exactly,
         start from its policy, or fine-tune FARM from a base). ``validation``: clips held out of
-        training, evaluated beside it (``val/*``)."""
+        training, evaluated beside it (``val/*``); ``split_file``: the split they came from, kept in
+        the checkpoint so that a resumed run still names it."""
         cfg.validate()
         resume = start.checkpoint if start is not None and start.mode == "resume" else None
         self.cfg = cfg
         self.dist = dist
         self.out_dir = Path(out_dir)
         self.motion_specs = list(motion_specs or [])
+        self.split_file = split_file
         self.progress = progress and dist.is_main
         torch.manual_seed(cfg.seed)  # the same initial networks on every rank
         # Each rank samples its own episodes (num_envs is per rank). Bad actions are counted on the
@@ -374,6 +377,7 @@ class Trainer:
             "motion_specs": self.motion_specs,
             "motion_manifest": self.manifest,
             "validation_manifest": self.validation_manifest,
+            "split_file": self.split_file,
             "base_checkpoint": self.base_checkpoint_path,
             "base_fingerprint": self.base_fingerprint,
             "train_seconds": self.train_seconds,
