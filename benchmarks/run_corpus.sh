@@ -23,7 +23,8 @@
 # and validation clip.
 # Out: base_corpus.pt and base_corpus_critic.pt (the segment's last policy, float16: the actor
 # and normalisers, and the critic apart; a file over 15 MB cut into FILE.part*, rejoined by
-# cat FILE.part* > FILE), corpus_progress.csv (the run's rows), corpus.log.
+# cat FILE.part* > FILE), corpus_progress.csv (the run's rows), corpus.log. The pair learns from the
+# corpus's Bandai Namco clips (CC BY-NC 4.0): .gitignore keeps it out of git and of what ships.
 set -u
 cd "$(dirname "$0")/.."
 minutes=${1:-8}
