@@ -399,3 +399,22 @@ def test_evaluate_never_overwrites_an_earlier_evaluation_by_default(tmp_path):
     assert unused_dir(tmp_path / "eval") == tmp_path / "eval"  # empty: used
     (tmp_path / "eval" / "table.md").write_text("x")
     assert unused_dir(tmp_path / "eval") == tmp_path / "eval-2"
+
+
+def test_learning_curves_draw_validation_beside_training(tmp_path, monkeypatch):
+    """A run with val/* columns gets a dashed validation line of its own colour next to its
+    training line; a run without them gets none; rows without an evaluation are skipped."""
+    from farm_warp.evaluation import plots
+
+    header = "iteration,time/train_min,env_steps,eval/success,eval/mpjpe_g_all_mm,val/success,val/mpjpe_g_all_mm\n"
+    (tmp_path / "a.csv").write_text(header + "0,0.0,0,0.1,900,0.05,950\n1,0.5,1000,,,,\n2,1.0,2000,0.4,400,0.3,500\n")
+    (tmp_path / "b.csv").write_text(header.split(",val/")[0] + "\n0,0,0,0.2,800\n")
+    drawn = {}
+    monkeypatch.setattr(plots, "_save", lambda fig, path: drawn.setdefault("fig", fig) and path)
+    assert plots.learning_curves({"a": tmp_path / "a.csv", "b": tmp_path / "b.csv"}, tmp_path / "c.png")
+    lines = drawn["fig"].axes[0].get_lines()  # success against minutes
+    assert [line.get_label() for line in lines] == ["a", "a (validation)", "b"]
+    assert lines[1].get_linestyle() == "--" and lines[1].get_color() == lines[0].get_color()
+    np.testing.assert_allclose(lines[1].get_ydata(), [5.0, 30.0])
+    (tmp_path / "e.csv").write_text(header)
+    assert plots.learning_curves({"e": tmp_path / "e.csv"}, tmp_path / "e.png") is None

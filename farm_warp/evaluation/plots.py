@@ -135,26 +135,30 @@ def mpjpe_timeline(result: ClipResult, path: Path, speed: float) -> Path:
 
 def learning_curves(runs: dict[str, Path], path: Path, title: str = "") -> Path | None:
     """Evaluation success (and all-clip MPJPE_g) against training minutes and env-steps, one line
-    per run, read from the runs' progress.csv files (the rows that carry an evaluation)."""
+    per run, read from the runs' progress.csv files (the rows that carry an evaluation); a run's
+    validation clips (``val/*``), where it has them, as a dashed line of the same colour."""
     import csv
 
+    keys = ("time/train_min", "env_steps", "eval/success", "eval/mpjpe_g_all_mm", "val/success", "val/mpjpe_g_all_mm")
     curves = {}
     for label, csv_path in runs.items():
         with open(csv_path, newline="") as f:
             rows = [r for r in csv.DictReader(f) if r.get("eval/success")]
         if rows:
-            curves[label] = {
-                k: np.array([float(r[k]) for r in rows])
-                for k in ("time/train_min", "env_steps", "eval/success", "eval/mpjpe_g_all_mm")
-            }
+            curves[label] = {k: np.array([float(r.get(k) or "nan") for r in rows]) for k in keys}
     if not curves:
         return None
     plt = _pyplot()
     fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharey="row")
     for label, c in curves.items():
+        held_out = np.isfinite(c["val/success"])
         for col, x in enumerate((c["time/train_min"], c["env_steps"] / 1e6)):
-            axes[0, col].plot(x, 100 * c["eval/success"], marker=".", label=label)
-            axes[1, col].plot(x, c["eval/mpjpe_g_all_mm"], marker=".", label=label)
+            line = axes[0, col].plot(x, 100 * c["eval/success"], marker=".", label=label)[0]
+            axes[1, col].plot(x, c["eval/mpjpe_g_all_mm"], marker=".", label=label, color=line.get_color())
+            if held_out.any():
+                style = dict(marker=".", linestyle="--", color=line.get_color(), label=f"{label} (validation)")
+                axes[0, col].plot(x[held_out], 100 * c["val/success"][held_out], **style)
+                axes[1, col].plot(x[held_out], c["val/mpjpe_g_all_mm"][held_out], **style)
     axes[0, 0].set_ylabel("success (%)\n(MPJPE_g <= 0.5 m throughout)")
     axes[1, 0].set_ylabel("MPJPE_g, all clips (mm)")
     axes[1, 0].set_xlabel("training time (min)")
