@@ -87,9 +87,11 @@ case $what in
     [ ${#split[@]} -gt 0 ] && sets=(mined split)
     for speed in 1.0 1.25 1.5; do
       for set in "${sets[@]}"; do
-        name=eval_$speed; [ ${#split[@]} -gt 0 ] && name=eval_${set}_$speed
-        clips=(); [ "$set" = mined ] && clips=(--clips runs/mine/mined_clips.json)
-        [ "$set" = split ] && clips=("${split[@]}")
+        case $set in
+          all) name=eval_$speed clips=() ;;
+          mined) name=eval_mined_$speed clips=(--clips runs/mine/mined_clips.json) ;;
+          split) name=eval_split_$speed clips=("${split[@]}") ;;
+        esac
         python -m farm_warp.evaluate "${checkpoints[@]}" --motions "${motions[@]}" "${clips[@]}" \
           --speed "$speed" --out "runs/$name" 2> >(log "$name")
         echo "== $name: exit $?"

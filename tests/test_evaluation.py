@@ -410,7 +410,12 @@ def test_learning_curves_draw_validation_beside_training(tmp_path, monkeypatch):
     (tmp_path / "a.csv").write_text(header + "0,0.0,0,0.1,900,0.05,950\n1,0.5,1000,,,,\n2,1.0,2000,0.4,400,0.3,500\n")
     (tmp_path / "b.csv").write_text(header.split(",val/")[0] + "\n0,0,0,0.2,800\n")
     drawn = {}
-    monkeypatch.setattr(plots, "_save", lambda fig, path: drawn.setdefault("fig", fig) and path)
+
+    def keep(fig, path):
+        drawn["fig"] = fig
+        return path
+
+    monkeypatch.setattr(plots, "_save", keep)
     assert plots.learning_curves({"a": tmp_path / "a.csv", "b": tmp_path / "b.csv"}, tmp_path / "c.png")
     lines = drawn["fig"].axes[0].get_lines()  # success against minutes
     assert [line.get_label() for line in lines] == ["a", "a (validation)", "b"]
