@@ -301,6 +301,7 @@ def run(args, dist, device: str | None) -> int:
     from farm_warp.articulation.config import engine_phrase
     from farm_warp.articulation.humanoid import resolve_device
     from farm_warp.threads import apply_thread_policy
+    from farm_warp.training.checkpoint import resumed
     from farm_warp.training.runner import Trainer
 
     device = str(resolve_device(device))
@@ -318,8 +319,8 @@ def run(args, dist, device: str | None) -> int:
         )
     cfg, specs, start, out = run_config(args, device, out)
     motions, validation = run_motions(args, specs, start, device, progress)
-    resumed = start is not None and start.mode == "resume"
-    split = args.split or (start.checkpoint.get("split_file") if resumed else None)
+    resume = resumed(start)
+    split = args.split or (resume.get("split_file") if resume is not None else None)
     if dist.is_main:
         ranks = f" x {dist.world_size} processes" if dist.enabled else ""
         held = f" (+ {validation.num_clips} validation clips)" if validation is not None else ""
@@ -330,8 +331,8 @@ def run(args, dist, device: str | None) -> int:
             + (f"; {threads}" if device == "cpu" else ""),
             file=sys.stderr,
         )
-        if start is not None and start.mode == "resume":
-            print(resume_note(start.checkpoint, out, cfg.iterations), file=sys.stderr)
+        if resume is not None:
+            print(resume_note(resume, out, cfg.iterations), file=sys.stderr)
     with announce_build(f"{cfg.env.num_envs} envs and the {cfg.preset} policy", device, enabled=dist.is_main):
         trainer = Trainer(
             cfg,
@@ -480,9 +481,11 @@ def run_motions(args, specs, start, device: str, progress: bool):
     """The training and validation clips: a resumed run's own, else --clips / --split's."""
     from farm_warp.motion.selection import select_clips
     from farm_warp.motion.sources import load_motions
+    from farm_warp.training.checkpoint import resumed
 
     motions = load_motions(specs, device=device, progress=progress)
-    if start is None or start.mode != "resume":
+    resume = resumed(start)
+    if resume is None:
         return select_clips(motions, args.clips, split_path=args.split)
     if args.split or args.clips:
         given = "--split" if args.split else "--clips"
@@ -490,8 +493,8 @@ def run_motions(args, specs, start, device: str, progress: bool):
             f"--resume continues on the clips the run trained and validated on: {given} would not "
             "take effect (start a new run, or --init-from, to choose other clips)"
         )
-    names = [m["name"] for m in start.checkpoint.get("motion_manifest", [])]
-    held_out = [m["name"] for m in start.checkpoint.get("validation_manifest", [])]
+    names = [m["name"] for m in resume.get("motion_manifest", [])]
+    held_out = [m["name"] for m in resume.get("validation_manifest", [])]
     validation = motions.select(held_out) if held_out else None
     if names and motions.names != names:  # e.g. a run trained on a subset of its motions
         motions = motions.select(names)

@@ -38,6 +38,11 @@ class Start:
         return cls("fine_tune", base)
 
 
+def resumed(start: Start | None) -> dict | None:
+    """The checkpoint that ``start`` resumes exactly, or None for a new run (fresh, init, FARM)."""
+    return start.checkpoint if start is not None and start.mode == "resume" else None
+
+
 def checkpoint_config(ckpt: dict) -> TrainConfig:
     try:
         return from_dict(TrainConfig, upgrade_config(ckpt["config"]), where="checkpoint config")

@@ -23,7 +23,7 @@ from farm_warp.policy.files import (
     weights_fingerprint,
 )
 from farm_warp.ppo import PPO, RolloutStorage
-from farm_warp.training.checkpoint import Start, check_base, check_resumable, check_stage
+from farm_warp.training.checkpoint import Start, check_base, check_resumable, check_stage, resumed
 from farm_warp.training.config import TrainConfig
 from farm_warp.training.logger import RunLogger
 from farm_warp.training.monitor import score
@@ -55,7 +55,7 @@ class Trainer:
         training, evaluated beside it (``val/*``); ``split_file``: the split they came from, kept in
         the checkpoint so that a resumed run still names it."""
         cfg.validate()
-        resume = start.checkpoint if start is not None and start.mode == "resume" else None
+        resume = resumed(start)
         self.cfg = cfg
         self.dist = dist
         self.out_dir = Path(out_dir)
