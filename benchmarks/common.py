@@ -85,6 +85,8 @@ def update_flops(ppo, batch: dict, size: int, steps: int) -> float:
     forward and backward, plus the actor's frozen part, which runs once per update (PPO.prepare)."""
     from torch.utils.flop_counter import FlopCounterMode
 
+    from farm_warp.ppo.storage import split_obs
+
     with FlopCounterMode(display=False) as counter:
-        ppo.frozen_features(batch["obs"])
+        ppo.frozen_features(split_obs(batch["obs_flat"], ppo.policy.obs_shapes))
     return minibatch_flops(ppo, batch, size) * steps + float(counter.get_total_flops())

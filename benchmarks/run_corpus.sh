@@ -50,7 +50,9 @@ if [ -f "$run/checkpoints/latest.pt" ]; then
   args=(--resume "$run" --motions "$corpus")
 elif [ -f "$init" ]; then
   how="init-from $init"
-  args=(--init-from "$init" --motions "$corpus" "${split[@]}" --out "$run" --time-limit 60 "${evaluation[@]}")
+  # a base saved before the wide preset compiled its update (2026-12-24) still holds compile=false
+  args=(--init-from "$init" --motions "$corpus" "${split[@]}" --out "$run" --time-limit 60 "${evaluation[@]}"
+    --set ppo.compile=true)
 else
   how="new run"
   args=(--preset wide --bf16 --motions "$corpus" "${split[@]}" --out "$run" --time-limit 60 "${evaluation[@]}")

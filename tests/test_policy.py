@@ -115,9 +115,9 @@ def test_speed_labels_split_a_minibatch_into_tertiles():
     assert speed_labels(torch.arange(7.0), 3).tolist() == [0, 0, 0, 1, 1, 2, 2]
 
 
-def _random_storage(policy, n=16, horizon=4, seed=0):
+def _random_storage(policy, n=16, horizon=4, seed=0, dtype=torch.float32):
     g = torch.Generator().manual_seed(seed)
-    s = RolloutStorage(horizon, n, SHAPES, 69, torch.device("cpu"))
+    s = RolloutStorage(horizon, n, SHAPES, 69, torch.device("cpu"), dtype=dtype)
     for _ in range(horizon):
         obs = {k: torch.randn(n, *v, generator=g) for k, v in SHAPES.items()}
         s.add_observation(obs, torch.rand(n, generator=g) * 3)
@@ -307,10 +307,10 @@ def test_compiled_minibatch_loss_matches_eager():
     for policy in (base, moe):
         storage = _random_storage(policy, n=32)
         batch, _ = PPO(policy, PPOConfig(minibatches=2), torch.Generator()).prepare(storage, torch.zeros(32))
-        obs, frozen, *rest = PPO.minibatch(batch, torch.arange(16))
+        frozen, *rest = PPO.minibatch(batch, torch.arange(16))
         double = lambda d: {k: v.double() for k, v in d.items()} if d else None  # noqa: E731
         assert (frozen is None) == (policy is base), "the MoE's frozen base comes from prepare"
-        inputs = (double(obs), double(frozen), *(v.double() for v in rest))
+        inputs = (double(frozen), *(v.double() for v in rest))
         results = []
         for compiled in (False, True):
             twin = copy.deepcopy(policy).double()
@@ -377,10 +377,7 @@ def test_the_update_keeps_the_reference_arithmetic(variant):
     with torch.no_grad():  # trained-looking experts and router, so that the experts' path counts
         for expert in getattr(policy.actor, "experts", []):
             expert.proj.weight.normal_(0, 0.05)
-    storage = _random_storage(policy, n=32, horizon=4)
-    for name in ("actions", "log_probs", "values", "rewards", "dones", "truncated", "ref_body_speed"):
-        setattr(storage, name, getattr(storage, name).double())
-    storage.obs = {k: v.double() for k, v in storage.obs.items()}
+    storage = _random_storage(policy, n=32, horizon=4, dtype=torch.float64)
     cfg = PPOConfig(epochs=2, minibatches=4, actor_lr=1e-3, critic_lr=1e-3)
     runs = []
     for update in ("ppo", "reference"):

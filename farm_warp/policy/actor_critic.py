@@ -44,6 +44,27 @@ class ActorCritic(nn.Module):
     def normalize(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         return {k: self.obs_norm[k](obs[k]) for k in OBS_KEYS}
 
+    @torch.no_grad()
+    def normalize_flat(self, flat: torch.Tensor) -> torch.Tensor:
+        """``normalize`` of observations laid side by side in ``OBS_KEYS`` order, (B, D): each
+        column by its own key's statistics (the targets' repeated for each of the K frames), the
+        same numbers as ``normalize`` key by key, into one new (B, D) tensor."""
+        pieces = {"mean": [], "var": [], "eps": [], "clip": []}
+        for k in OBS_KEYS:
+            norm, repeat = self.obs_norm[k], math.prod(self.obs_shapes[k]) // self.obs_norm[k].mean.numel()
+            pieces["mean"].append(norm.mean.flatten().repeat(repeat))
+            pieces["var"].append(norm.var.flatten().repeat(repeat))
+            pieces["eps"].append(norm.var.new_full((norm.var.numel() * repeat,), norm.eps))
+            pieces["clip"].append(norm.var.new_full((norm.var.numel() * repeat,), norm.clip))
+        mean, var, eps, clip = (torch.cat(v) for v in pieces.values())
+        if flat.shape[-1] != mean.numel():
+            raise ValueError(f"flat observations of width {flat.shape[-1]}, expected {mean.numel()} ({OBS_KEYS})")
+        std = torch.sqrt(var + eps)  # in the statistics' precision, as RunningNorm.forward
+        out = flat - mean.to(flat.dtype)
+        out.div_(std.to(flat.dtype))
+        clip = clip.to(flat.dtype)
+        return torch.clamp(out, -clip, clip, out=out)
+
     def update_normalizers(self, obs: dict[str, torch.Tensor], dist=None) -> None:
         for k in OBS_KEYS:
             self.obs_norm[k].update(obs[k], dist)
@@ -54,8 +75,11 @@ class ActorCritic(nn.Module):
 
     def value(self, norm_obs: dict[str, torch.Tensor]) -> torch.Tensor:
         """Normalised value estimate (B,)."""
-        flat = torch.cat([norm_obs[k].flatten(1) for k in OBS_KEYS], dim=1)
-        return self.critic(flat).squeeze(-1)
+        return self.value_flat(torch.cat([norm_obs[k].flatten(1) for k in OBS_KEYS], dim=1))
+
+    def value_flat(self, norm_flat: torch.Tensor) -> torch.Tensor:
+        """``value`` of normalised observations laid side by side in ``OBS_KEYS`` order, (B, D)."""
+        return self.critic(norm_flat).squeeze(-1)
 
     def distribution(self, mean: torch.Tensor) -> torch.distributions.Normal:
         return torch.distributions.Normal(mean.float(), self.log_std.exp().expand_as(mean), validate_args=False)

@@ -12,7 +12,7 @@ import torch
 from farm_warp.policy.actor_critic import ActorCritic
 from farm_warp.ppo import losses
 from farm_warp.ppo.config import PPOConfig
-from farm_warp.ppo.storage import RolloutStorage
+from farm_warp.ppo.storage import RolloutStorage, split_obs
 from farm_warp.utils.distributed import SINGLE, Dist
 
 STEP_STATS = ("actor_loss", "critic_loss", "clip_fraction", "approx_kl")  # then the actor's aux_stats
@@ -29,7 +29,7 @@ class PPO:
         cfg.validate()
         problem = type(policy.actor).dynamic_shapes(policy.cfg) if cfg.compile else None
         if problem:
-            raise ValueError(f"ppo.compile needs a policy with static shapes: {problem}")
+            raise ValueError(f"ppo.compile needs a policy with static shapes: {problem} (or ppo.compile=false)")
         self.dist = dist  # data-parallel: gradients and batch statistics are averaged over ranks
         self.policy = policy
         self.cfg = cfg
@@ -98,13 +98,20 @@ class PPO:
         The observation normalisers hold still during an update, and so does a frozen part of
         the actor: the observations are normalised once here, and the actor's
         ``frozen_features`` computed once, rather than in every minibatch of every epoch. Each
-        step sees the same numbers as if it computed them itself."""
+        step sees the same numbers as if it computed them itself. The observations stay side by
+        side (``obs_flat``, the storage's layout), so that a minibatch gathers them in one
+        indexing and the critic reads its rows without a concatenation."""
         advantages, returns = self.returns(storage, last_values)
         self.policy.value_norm.update(returns, self.dist)
-        obs = self.policy.normalize(storage.flat_obs())
+        if list(storage.obs_shapes.items()) != list(self.policy.obs_shapes.items()):
+            raise ValueError(
+                f"the rollout storage holds observations {storage.obs_shapes}, the policy reads "
+                f"{self.policy.obs_shapes} (in this order)"
+            )
+        obs_flat = self.policy.normalize_flat(storage.flat("obs_flat"))
         batch = {
-            "obs": obs,
-            "frozen": self.frozen_features(obs),
+            "obs_flat": obs_flat,
+            "frozen": self.frozen_features(split_obs(obs_flat, storage.obs_shapes)),
             "actions": storage.flat("actions"),
             "old_logp": storage.flat("log_probs"),
             "speed": storage.flat("ref_body_speed"),
@@ -123,7 +130,9 @@ class PPO:
         chunks = []
         for start in range(0, total, size):
             with self.autocast():
-                part = self.policy.actor.frozen_features({k: v[start : start + size] for k, v in obs.items()})
+                part = self.policy.actor.frozen_features(
+                    {k: v[start : start + size].contiguous() for k, v in obs.items()}
+                )
             if part is None:
                 return {}
             chunks.append(part)
@@ -147,14 +156,14 @@ class PPO:
     @staticmethod
     def minibatch(batch: dict, idx: torch.Tensor) -> tuple:
         """The samples ``idx`` of ``batch`` (from ``prepare``), as ``minibatch_loss``'s arguments."""
-        keys = ("actions", "adv", "old_logp", "old_v_n", "ret_n", "speed")
-        rows = lambda d: {k: v[idx] for k, v in d.items()}  # noqa: E731
-        return (rows(batch["obs"]), rows(batch["frozen"]) or None, *(batch[k][idx] for k in keys))
+        keys = ("obs_flat", "actions", "adv", "old_logp", "old_v_n", "ret_n", "speed")
+        frozen = {k: v[idx] for k, v in batch["frozen"].items()} or None
+        return (frozen, *(batch[k][idx] for k in keys))
 
     def minibatch_loss(
         self,
-        obs: dict,
         frozen: dict | None,
+        obs_flat: torch.Tensor,
         actions: torch.Tensor,
         adv: torch.Tensor,
         old_logp: torch.Tensor,
@@ -163,12 +172,14 @@ class PPO:
         speed: torch.Tensor,
     ):
         """The loss of one minibatch (actor + the actor's auxiliary loss + critic) and its
-        ``stat_names``, from the normalised observations (and the actor's frozen features)
-        through both networks: the part of a step ``cfg.compile`` compiles."""
+        ``stat_names``, from the normalised observations side by side (and the actor's frozen
+        features) through both networks: the part of a step ``cfg.compile`` compiles."""
         cfg, policy = self.cfg, self.policy
         with self.autocast():  # the losses in the samples' precision, whatever the networks ran in
+            # contiguous keys: a strided view would take another matmul path (other rounding)
+            obs = {k: v.contiguous() for k, v in split_obs(obs_flat, policy.obs_shapes).items()}
             mean, aux = policy.actor_mean(obs, frozen)
-            value = policy.value(obs).to(adv.dtype)
+            value = policy.value_flat(obs_flat).to(adv.dtype)
         logp = policy.distribution(mean.to(adv.dtype)).log_prob(actions).sum(-1)
         actor_loss, clip_frac = losses.surrogate_loss(logp, old_logp, adv, cfg.clip)
         aux_loss, aux_stats = policy.actor.auxiliary_loss(aux, speed)

@@ -112,7 +112,9 @@ class TrainConfig:
 
             problem = actor_class(self.policy.kind).dynamic_shapes(self.policy)
             if problem:
-                raise ValueError(f"ppo.compile needs a policy with static shapes: {problem}")
+                raise ValueError(
+                    f"ppo.compile needs a policy with static shapes: {problem} (or --set ppo.compile=false)"
+                )
 
 
 def set_seed(cfg: TrainConfig, seed: int) -> None:

@@ -7,7 +7,7 @@
   targets around the reference, a narrow transformer, more exploration, faster rates, flat
   ground (docs/recipe.md says why).
 - ``wide``: ``fast``'s recipe with a policy wide enough for hundreds of clips (256-d tokens,
-  4 layers, 1024-wide action head and critic) and failure-weighted start bins.
+  4 layers, 1024-wide action head and critic), failure-weighted start bins and a compiled update.
 - ``small``: ``fast`` at CPU scale (16 envs, a narrow policy): the CPU demo and the tests.
 
 Every preset takes the stage: FARM's rule that the base learns clips at their own speed
@@ -40,7 +40,7 @@ def minibatches(num_envs: int, horizon: int, minibatch_size: int) -> int:
 def paper(stage: Stage, num_envs: int | None = None, terrain: TerrainKind = "rough") -> TrainConfig:
     """FARM's and ProtoMotions' values: the FC transformer, absolute PD targets, fixed log-std -2.9,
     one mini-epoch of 16384-sample minibatches over 4096 envs x 32 steps (FARM stage: 512 envs,
-    minibatches of 2048, lr 1e-5 / 5e-5), gradient clip 50, rough terrain (termination at 0.5 m;
+    minibatches of 2048, lr 1e-5 / 5e-5; the update compiled), gradient clip 50, rough terrain (termination at 0.5 m;
     0.25 m on flat ground, as ProtoMotions)."""
     envs = num_envs or (4096 if stage == "base" else 512)
     actor_lr, critic_lr = (2e-5, 1e-4) if stage == "base" else (1e-5, 5e-5)
@@ -80,6 +80,7 @@ def paper(stage: Stage, num_envs: int | None = None, terrain: TerrainKind = "rou
             critic_lr=critic_lr,
             max_grad_norm=50.0,
             bounds_loss_coef=10.0,
+            compile=True,  # the base's update 1.45x faster in bf16 (docs/benchmarks.md)
         ),
         evaluation=EvalConfig(every=100),
     )
@@ -150,6 +151,7 @@ def wide(stage: Stage, num_envs: int | None = None, terrain: TerrainKind = "flat
         critic_hidden=(1024, 1024, 1024),
         moe=dataclasses.replace(cfg.policy.moe, router_hidden=256),
     )
+    cfg.ppo.compile = True  # training 1.24x faster (base), 1.28x (FARM) on one GPU (docs/benchmarks.md)
     return cfg
 
 

@@ -82,7 +82,7 @@ class Trainer:
         self.generator = torch.Generator(device=self.device).manual_seed(cfg.seed + RANK_SEED_STRIDE * dist.rank)
         self.ppo = PPO(self.policy, cfg.ppo, self.generator, dist)
         self.storage = RolloutStorage(
-            cfg.ppo.horizon, cfg.env.num_envs, self.env.observation_shapes, sk.NUM_DOFS, self.device
+            cfg.ppo.horizon, cfg.env.num_envs, self.policy.obs_shapes, sk.NUM_DOFS, self.device
         )
         actor = self.policy.actor
         self.stats = RolloutStats(
