@@ -21,9 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from farm_warp.motion.clip import MotionFileError
 from farm_warp.motion.formats import formats_help, motion_sources
-from farm_warp.utils.cli import Parser, add_physics_flag, plugins_refused, positive_float, refused_early
+from farm_warp.utils.cli import Parser, add_physics_flag, command_main, positive_float
 from farm_warp.utils.names import listed, unknown
 
 
@@ -238,23 +237,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    if plugins_refused():
-        return 2
-    args = build_parser().parse_args(argv)
-    sources = getattr(args, "paths", None) or getattr(args, "motions", None)
-    if refused_early(motions=[sources] if isinstance(sources, str) else sources, device=getattr(args, "device", None)):
-        return 2
-    from farm_warp import quiet_warp
+    def early(args) -> dict:
+        sources = getattr(args, "paths", None) or getattr(args, "motions", None)
+        return {"motions": [sources] if isinstance(sources, str) else sources, "device": getattr(args, "device", None)}
 
-    quiet_warp()
-    if args.command == "import" and not str(args.out).endswith(".npz"):
-        print(f"error: --out {args.out}: a motion library file must end in .npz", file=sys.stderr)
-        return 2
-    try:
+    def body(args) -> int:
+        if args.command == "import" and not str(args.out).endswith(".npz"):
+            raise ValueError(f"--out {args.out}: a motion library file must end in .npz")
         return args.func(args)
-    except (MotionFileError, ValueError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2  # one convention for every CLI: 2 for bad input
+
+    return command_main(argv, build_parser().parse_args, early, body)
 
 
 if __name__ == "__main__":

@@ -29,21 +29,24 @@ import argparse
 import dataclasses
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from farm_warp.motion.clip import MotionFileError
 from farm_warp.motion.formats import motion_sources
 from farm_warp.motion.stats import HIGH_DYNAMIC_M_S
 from farm_warp.policy.files import CheckpointError
 from farm_warp.utils.cli import (
     Parser,
     add_physics_flag,
-    plugins_refused,
+    command_main,
     positive_float,
     positive_int,
-    refused_early,
 )
 from farm_warp.utils.names import unknown as unknown_names
+
+if TYPE_CHECKING:
+    from farm_warp.motion.library import MotionLibrary
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -147,49 +150,60 @@ def _labels(paths: list[str]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    if plugins_refused():
-        return 2
-    args = build_parser().parse_args(argv)
-    if refused_early(
-        checkpoints={"--checkpoint": args.checkpoint},
-        motions=args.motions,
-        files={"--split": args.split},
-        device=args.device,
-    ):
-        return 2
-    from farm_warp import quiet_warp
+    return command_main(
+        argv,
+        build_parser().parse_args,
+        lambda a: {
+            "checkpoints": {"--checkpoint": a.checkpoint},
+            "motions": a.motions,
+            "files": {"--split": a.split},
+            "device": a.device,
+        },
+        run,
+    )
 
-    quiet_warp()
-    try:
-        return run(args)
-    except (MotionFileError, CheckpointError, ValueError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+
+@dataclass
+class Job:
+    """An evaluation, read and checked: the checkpoints (each with its config and policy), the clips
+    and their labels, and where the outputs go."""
+
+    device: str
+    threads: str
+    labels: list[str]
+    ckpts: list[dict]
+    policies: list[tuple]  # (TrainConfig, ActorCritic) per checkpoint
+    specs: list[str]
+    motions: MotionLibrary
+    split_of: dict[str, str] | None  # clip -> "train" / "validation" (--split)
+    band_of: dict[str, str]  # clip -> dynamic band
+    plot_clips: list[str]
+    out_dir: Path
 
 
 def run(args) -> int:
+    job = load_and_check(args)
+    results, summaries, engines = evaluate_all(args, job)
+    write_outputs(args, job, results, summaries, engines)
+    return 0
 
+
+def load_and_check(args) -> Job:
+    """Everything an evaluation reads, checked before anything is evaluated or written."""
     from farm_warp import skeleton as sk
-    from farm_warp.articulation.config import engine_phrase
     from farm_warp.articulation.humanoid import resolve_device
-    from farm_warp.evaluation import report
-    from farm_warp.evaluation.rollout import ClipEvaluator, ObservationMismatch, eval_envs
     from farm_warp.motion.selection import select_clips
     from farm_warp.motion.sources import load_motions
     from farm_warp.motion.stats import clip_bands
     from farm_warp.policy.files import check_pair, load_checkpoint, policy_from_checkpoint
     from farm_warp.threads import apply_thread_policy
     from farm_warp.training.checkpoint import checkpoint_config
-    from farm_warp.utils.io import write_text_atomic
-    from farm_warp.utils.progress import announce_build
 
     device = str(resolve_device(args.device))
     threads = apply_thread_policy(args.threads)
-    progress = not args.quiet
-    # Everything is read and checked before anything is evaluated or written.
     ckpts = [load_checkpoint(c) for c in args.checkpoint]
     specs = args.motions or ["embedded"]
-    motions = load_motions(specs, device=device, progress=progress)  # datasets named as training names them
+    motions = load_motions(specs, device=device, progress=not args.quiet)  # datasets named as training names them
     motions, _ = select_clips(motions, args.clips, args.skip_clips)  # --split labels the clips, below
     split_of: dict[str, str] | None = None
     if args.split:
@@ -212,12 +226,6 @@ def run(args) -> int:
         problem = check_pair(ckpts[0], ckpt) if checkpoint_config(ckpt).stage == "farm" else None
         if problem:
             print(f"warning: {problem}", file=sys.stderr)
-    band_of = clip_bands(motions, args.band_threshold)
-    labels = _labels(args.checkpoint)
-    out_dir = Path(args.out) if args.out else unused_dir(Path("runs") / "eval")
-    if not args.out:
-        print(f"tables, per-clip CSVs and plots go to {out_dir}/ (--out chooses)", file=sys.stderr)
-    results, summaries, engines, settings = {}, {}, {}, {}
     policies = []
     for ckpt in ckpts:  # every checkpoint is checked before the (long) evaluation starts
         if ckpt.get("action_dim", sk.NUM_DOFS) != sk.NUM_DOFS:
@@ -228,31 +236,62 @@ def run(args) -> int:
         if args.physics:
             cfg.env.sim = dataclasses.replace(cfg.env.sim, physics=args.physics)
         policies.append((cfg, policy_from_checkpoint(ckpt, device)))
-    for label, ckpt, (cfg, policy) in zip(labels, ckpts, policies, strict=True):
+    out_dir = Path(args.out) if args.out else unused_dir(Path("runs") / "eval")
+    if not args.out:
+        print(f"tables, per-clip CSVs and plots go to {out_dir}/ (--out chooses)", file=sys.stderr)
+    band_of = clip_bands(motions, args.band_threshold)
+    labels = _labels(args.checkpoint)
+    return Job(device, threads, labels, ckpts, policies, specs, motions, split_of, band_of, plot_clips, out_dir)
+
+
+def evaluate_all(args, job: Job) -> tuple[dict, dict, dict]:
+    """Each checkpoint on every clip: per-clip results, summaries and the engine each ran on, by label."""
+    from farm_warp.articulation.config import engine_phrase
+    from farm_warp.evaluation import report
+    from farm_warp.evaluation.rollout import ClipEvaluator, ObservationMismatch, eval_envs
+    from farm_warp.training.checkpoint import reward_note
+    from farm_warp.utils.progress import announce_build
+
+    device, progress = job.device, not args.quiet
+    results, summaries, engines = {}, {}, {}
+    for label, ckpt, (cfg, policy) in zip(job.labels, job.ckpts, job.policies, strict=True):
         given = "--physics" if args.physics else "the checkpoint's"
-        on = f", on {threads}" if device == "cpu" else ""
+        on = f", on {job.threads}" if device == "cpu" else ""
         print(f"{label}: physics {engine_phrase(cfg.env.sim.physics, device)}, {given}{on}", file=sys.stderr)
+        note = reward_note(cfg, label)
+        if note:
+            print(note, file=sys.stderr)
         try:
-            envs = eval_envs(motions.num_clips, device, args.max_envs)
+            envs = eval_envs(job.motions.num_clips, device, args.max_envs)
             with announce_build(f"{envs} evaluation envs", device, enabled=progress):
-                evaluator = ClipEvaluator(motions, device, cfg.env, max_envs=args.max_envs)
-            out = evaluator.run(policy, speed=args.speed, record=set(plot_clips), progress=progress)
+                evaluator = ClipEvaluator(job.motions, device, cfg.env, max_envs=args.max_envs)
+            out = evaluator.run(policy, speed=args.speed, record=set(job.plot_clips), progress=progress)
         except ObservationMismatch as e:
             raise CheckpointError(ckpt["path"], str(e)) from None
-        results[label], summaries[label] = out, report.summarize(out, split_of, band_of)
+        results[label], summaries[label] = out, report.summarize(out, job.split_of, job.band_of)
         engines[label] = evaluator.env.art.physics
-        settings[label] = cfg.env.sim.physics
+    return results, summaries, engines
 
+
+def write_outputs(args, job: Job, results: dict, summaries: dict, engines: dict) -> None:
+    """table.md (and compare.md), summary.json, the per-clip CSVs and the plots, into job.out_dir."""
+    from farm_warp.articulation.config import engine_phrase
+    from farm_warp.evaluation import report
+    from farm_warp.utils.io import write_text_atomic
+
+    out_dir, labels = job.out_dir, job.labels
+    settings = {label: cfg.env.sim.physics for label, (cfg, _) in zip(labels, job.policies, strict=True)}
     out_dir.mkdir(parents=True, exist_ok=True)
-    table = report.markdown_table(summaries, args.speed, {k: engine_phrase(settings[k], device) for k in summaries})
+    phrases = {k: engine_phrase(settings[k], job.device) for k in summaries}
+    table = report.markdown_table(summaries, args.speed, phrases)
     table += "\n" + report.band_table(summaries, args.band_threshold)
     write_text_atomic(out_dir / "table.md", table)
     print(table)
     summary = {
         "speed": args.speed,
         "checkpoints": dict(zip(labels, args.checkpoint, strict=True)),
-        "motions": specs,
-        "datasets": motions.datasets,
+        "motions": job.specs,
+        "datasets": job.motions.datasets,
         "physics": engines,  # the engine each checkpoint ran on
         "physics_setting": settings,  # as the checkpoint (or --physics) said it: auto, or an engine
         "band_threshold_m_s": args.band_threshold,
@@ -270,9 +309,8 @@ def run(args) -> int:
     for label, out in results.items():
         report.write_clip_csv(out, out_dir / f"clips_{label}.csv")
     write_text_atomic(out_dir / "summary.json", json.dumps(report.json_safe(summary), indent=2, allow_nan=False) + "\n")
-    write_plots_and_animations(args, results, summaries, motions, out_dir / "plots")
+    write_plots_and_animations(args, results, summaries, job.motions, out_dir / "plots")
     print(f"wrote {out_dir}/table.md, summary.json, clips_*.csv and plots/")
-    return 0
 
 
 def write_plots_and_animations(args, results: dict, summaries: dict, motions, plot_dir: Path) -> None:

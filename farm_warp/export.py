@@ -21,8 +21,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from farm_warp.policy.files import CheckpointError
-from farm_warp.utils.cli import Parser, plugins_refused, refused_early
+from farm_warp.utils.cli import Parser, command_main
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -50,17 +49,20 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    if plugins_refused():
-        return 2
-    p = build_parser()
-    args = p.parse_args(argv)
-    if not (args.weights or args.onnx):
-        p.error("nothing to export: give --weights OUT.pt and/or --onnx OUT.onnx")
-    if args.critic_apart and not args.weights:
-        p.error("--critic-apart splits a --weights file: give --weights OUT.pt")
-    if refused_early(checkpoints={"--checkpoint": args.checkpoint}):
-        return 2
-    from farm_warp import quiet_warp
+    def parse(argv):
+        p = build_parser()
+        args = p.parse_args(argv)
+        if not (args.weights or args.onnx):
+            p.error("nothing to export: give --weights OUT.pt and/or --onnx OUT.onnx")
+        if args.critic_apart and not args.weights:
+            p.error("--critic-apart splits a --weights file: give --weights OUT.pt")
+        return args
+
+    checks = lambda a: {"checkpoints": {"--checkpoint": a.checkpoint}}  # noqa: E731
+    return command_main(argv, parse, checks, run, (ValueError, OSError))
+
+
+def run(args) -> int:
     from farm_warp.policy.files import (
         average_checkpoints,
         load_checkpoint,
@@ -70,24 +72,19 @@ def main(argv: list[str] | None = None) -> int:
     )
     from farm_warp.training.checkpoint import checkpoint_config
 
-    quiet_warp()
-    try:
-        ckpts = [load_checkpoint(path) for path in args.checkpoint]
-        for c in ckpts if args.weights else ():  # a weights file holds the whole policy
-            require_critic(c, "--weights")
-        ckpt = ckpts[0] if len(ckpts) == 1 else average_checkpoints(ckpts)
-        written = []
-        if args.weights:
-            written += save_weights(ckpt, Path(args.weights), half=not args.fp32, critic_apart=args.critic_apart)
-        if args.onnx:
-            from farm_warp.policy.onnx_export import deployment_metadata, export_onnx
+    ckpts = [load_checkpoint(path) for path in args.checkpoint]
+    for c in ckpts if args.weights else ():  # a weights file holds the whole policy
+        require_critic(c, "--weights")
+    ckpt = ckpts[0] if len(ckpts) == 1 else average_checkpoints(ckpts)
+    written = []
+    if args.weights:
+        written += save_weights(ckpt, Path(args.weights), half=not args.fp32, critic_apart=args.critic_apart)
+    if args.onnx:
+        from farm_warp.policy.onnx_export import deployment_metadata, export_onnx
 
-            policy = policy_from_checkpoint(ckpt, "cpu").float()
-            meta = deployment_metadata(checkpoint_config(ckpt), policy.obs_shapes, type(policy.actor).outputs)
-            written.append(export_onnx(policy, Path(args.onnx), meta))
-    except (CheckpointError, ValueError, OSError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        policy = policy_from_checkpoint(ckpt, "cpu").float()
+        meta = deployment_metadata(checkpoint_config(ckpt), policy.obs_shapes, type(policy.actor).outputs)
+        written.append(export_onnx(policy, Path(args.onnx), meta))
     source = f"iteration {ckpt.get('iteration')}"
     if len(ckpts) > 1:
         source = "the mean of iterations " + ", ".join(str(a["iteration"]) for a in ckpt["averaged_from"])

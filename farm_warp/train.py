@@ -1,25 +1,5 @@
-"""Train humanoid motion trackers with FARM.
-
-The FARM pipeline, in three commands:
-
-  1. python -m farm_warp.train --stage base --motions amass.npz --out runs/base
-        PPO-trains the FC transformer tracker on the motions at normal speed.
-  2. python -m farm_warp.train --stage mine --base-checkpoint runs/base --motions amass.npz --out runs/mine
-        Plays every clip at 1.25x with the base policy and lists those it fails
-        (global MPJPE > 0.5 m at any frame) in runs/mine/mined_clips.json.
-  3. python -m farm_warp.train --stage farm --base-checkpoint runs/base --clips runs/mine/mined_clips.json \\
-        --motions amass.npz --out runs/farm
-        Fine-tunes the residual mixture of experts on the mined clips with each episode
-        played at a random speed in [1.0, 1.5].
-
-Several GPUs: torchrun --nproc-per-node N -m farm_warp.train ... --out runs/x runs one process
-per GPU (--num-envs per process); gradients are averaged every update (NCCL; gloo on CPU).
-
-With no arguments it trains a base policy on the embedded DeepMimic clips with the preset
-that suits the machine (small on a CPU: a few minutes; fast on a GPU). Runs write
-progress.csv, TensorBoard logs (tensorboard --logdir runs) and checkpoints; --resume
-continues a run exactly where its checkpoint left it.
-"""
+"""Train humanoid motion trackers with FARM: ``python -m farm_warp.train --help`` gives the
+pipeline (``description()``, written from the constants it names)."""
 
 from __future__ import annotations
 
@@ -34,25 +14,50 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from farm_warp.motion.clip import MotionFileError
+from farm_warp.env.config import FARM_SPEEDS
 from farm_warp.motion.formats import motion_sources
 from farm_warp.policy.config import MoEVariant
-from farm_warp.policy.files import CheckpointError
 from farm_warp.training.config import MINE_FROM_SUCCESS, MINING_SPEED
 from farm_warp.training.presets import PRESETS
 from farm_warp.utils.cli import (
     Parser,
+    command_main,
     fraction,
     non_negative_int,
     physics_flag_options,
-    plugins_refused,
     positive_float,
     positive_int,
-    refused_early,
 )
 from farm_warp.utils.progress import announce_build
 
 VARIANTS = MoEVariant.__args__  # type: ignore[attr-defined]
+
+
+def description() -> str:
+    """--help's account of the pipeline, its speeds read from the configs."""
+    low, high = FARM_SPEEDS
+    return f"""Train humanoid motion trackers with FARM.
+
+The FARM pipeline, in three commands:
+
+  1. python -m farm_warp.train --stage base --motions amass.npz --out runs/base
+        PPO-trains the FC transformer tracker on the motions at normal speed.
+  2. python -m farm_warp.train --stage mine --base-checkpoint runs/base --motions amass.npz --out runs/mine
+        Plays every clip at {MINING_SPEED:g}x with the base policy and lists those it fails
+        (evaluate's failure: MPJPE_g over its threshold at any frame) in runs/mine/mined_clips.json.
+  3. python -m farm_warp.train --stage farm --base-checkpoint runs/base --clips runs/mine/mined_clips.json \\
+        --motions amass.npz --out runs/farm
+        Fine-tunes the residual mixture of experts on the mined clips with each episode
+        played at a random speed in [{low:g}, {high:g}].
+
+Several GPUs: torchrun --nproc-per-node N -m farm_warp.train ... --out runs/x runs one process
+per GPU (--num-envs per process); gradients are averaged every update (NCCL; gloo on CPU).
+
+With no arguments it trains a base policy on the embedded DeepMimic clips with the preset
+that suits the machine (small on a CPU: a few minutes; fast on a GPU). Runs write
+progress.csv, TensorBoard logs (tensorboard --logdir runs) and checkpoints; --resume
+continues a run exactly where its checkpoint left it.
+"""
 
 
 @dataclass(frozen=True)
@@ -245,7 +250,9 @@ FLAGS: tuple[Flag, ...] = (
 
 def build_parser() -> argparse.ArgumentParser:
     p = Parser(
-        prog="python -m farm_warp.train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+        prog="python -m farm_warp.train",
+        description=description(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     for flag in FLAGS:
         options = flag.options() if callable(flag.options) else dict(flag.options)
@@ -265,20 +272,26 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def main(argv: list[str] | None = None) -> int:
-    if plugins_refused():
-        return 2
-    args = parse_args(argv)
-    if refused_early(
-        checkpoints={"--resume": args.resume, "--init-from": args.init_from, "--base-checkpoint": args.base_checkpoint},
-        motions=args.motions,
-        files={"--split": args.split},
-        device=args.device,
-    ):
-        return 2
-    from farm_warp import quiet_warp
+    def early(args) -> dict:
+        return {
+            "checkpoints": {
+                "--resume": args.resume,
+                "--init-from": args.init_from,
+                "--base-checkpoint": args.base_checkpoint,
+            },
+            "motions": args.motions,
+            "files": {"--split": args.split},
+            "device": args.device,
+        }
+
+    return command_main(argv, parse_args, early, run_on_ranks)
+
+
+def run_on_ranks(args) -> int:
+    """``run`` in this process's rank (one process without torchrun). A bad input ends every rank:
+    the others wait in a collective, so the job stops (torchrun reports it)."""
     from farm_warp.utils.distributed import init_from_env, shutdown
 
-    quiet_warp()
     try:
         dist, device = init_from_env(args.device)
     except (ValueError, RuntimeError) as e:
@@ -286,10 +299,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return run(args, dist, device)
-    except (MotionFileError, CheckpointError, ValueError) as e:
+    except ValueError as e:  # MotionFileError and CheckpointError among them
         prefix = f"rank {dist.rank}: " if dist.enabled else ""
         print(f"error: {prefix}{e}", file=sys.stderr)
-        if dist.enabled:  # the other ranks wait in a collective: end the whole job (torchrun reports it)
+        if dist.enabled:
             sys.stderr.flush()
             os._exit(2)
         return 2
@@ -301,7 +314,7 @@ def run(args, dist, device: str | None) -> int:
     from farm_warp.articulation.config import engine_phrase
     from farm_warp.articulation.humanoid import resolve_device
     from farm_warp.threads import apply_thread_policy
-    from farm_warp.training.checkpoint import resumed
+    from farm_warp.training.checkpoint import resumed, reward_note
     from farm_warp.training.runner import Trainer
 
     device = str(resolve_device(device))
@@ -333,6 +346,9 @@ def run(args, dist, device: str | None) -> int:
         )
         if resume is not None:
             print(resume_note(resume, out, cfg.iterations), file=sys.stderr)
+        note = reward_note(cfg, start.checkpoint.get("path", "the checkpoint")) if start is not None else None
+        if note and start.mode != "fine_tune":  # FARM trains with its preset's table, not its base's
+            print(note, file=sys.stderr)
     with announce_build(f"{cfg.env.num_envs} envs and the {cfg.preset} policy", device, enabled=dist.is_main):
         trainer = Trainer(
             cfg,
@@ -415,24 +431,64 @@ def run_mining(args, dist, device: str, out: Path, progress: bool) -> int:
 
 
 def run_config(args, device: str, out: Path):
-    """The run's config, motion specs, start (checkpoint.Start or None) and directory: a run
-    continued exactly (--resume), a new run from a policy (--init-from), FARM from its base
-    (--base-checkpoint), or a new run in a preset; then the command line's settings."""
-    from farm_warp.policy.files import load_checkpoint
-    from farm_warp.training.checkpoint import Start, checkpoint_config
-    from farm_warp.training.config import set_num_envs, set_seed
-    from farm_warp.training.presets import make_config
+    """The run's config, motion specs, start (checkpoint.Start or None) and directory, in three
+    steps: where the run starts (``resolve_start``: a run continued exactly, --resume; a new run
+    from a policy, --init-from; FARM from its base, --base-checkpoint; or a new run in a preset),
+    the config that start gives (``start_config``), then the command line's settings."""
     from farm_warp.utils.configs import apply_overrides
 
-    resume = load_checkpoint(args.resume) if args.resume else None
-    init = load_checkpoint(args.init_from) if args.init_from else None
-    if resume is not None and init is not None:
+    start = resolve_start(args)
+    cfg = start_config(args, start, device)
+    if start is not None and start.mode == "resume" and args.out is None:
+        out = Path(start.checkpoint["path"]).parent.parent  # runs/x/checkpoints/latest.pt -> runs/x
+    specs = args.motions or (start.checkpoint.get("motion_specs") if start is not None else None) or None
+    if args.physics:  # --resume refused another engine (refuse_ignored_config_flags)
+        cfg.env.sim.physics = args.physics
+    apply_overrides(cfg, args.set)
+    if args.eval_every is not None:
+        cfg.evaluation.every = args.eval_every
+    if args.target_success is not None:
+        cfg.evaluation.target_success = args.target_success
+    if args.time_limit is not None:
+        cfg.time_limit_min = args.time_limit
+    if args.keep_checkpoints:
+        cfg.keep_checkpoints = True
+    cfg.validate()
+    return cfg, specs, start, out
+
+
+def resolve_start(args):
+    """The checkpoint the run starts from and how (checkpoint.Start), or None for a new run in a
+    preset; each checkpoint loaded once, the flags that contradict each other refused."""
+    from farm_warp.policy.files import load_checkpoint
+    from farm_warp.training.checkpoint import Start
+
+    if args.resume and args.init_from:
         raise ValueError("give --resume (continue a run exactly) or --init-from (a new run from its policy), not both")
-    source = resume or init  # a run continued exactly, or a new run in a checkpoint's config
-    if source is not None:
-        cfg = checkpoint_config(source)
-        refuse_ignored_config_flags(args, cfg, source.get("path", "checkpoint"), exact=resume is not None)
-        if init is not None:  # a new run: its own noise and episodes, and the precision asked for
+    if args.resume:
+        return Start.resume(load_checkpoint(args.resume))
+    if args.init_from:
+        return Start.init_from(load_checkpoint(args.init_from))
+    if args.stage == "farm":
+        if not args.base_checkpoint:
+            raise ValueError("--stage farm needs --base-checkpoint (a checkpoint of --stage base)")
+        return Start.fine_tune(load_checkpoint(args.base_checkpoint))
+    return None
+
+
+def start_config(args, start, device: str):
+    """The config a start gives: a checkpoint's own (--resume exactly; --init-from with the flags
+    that still apply), or the preset's (FARM: its base's preset and policy sizes, unless --preset
+    says otherwise)."""
+    from farm_warp.training.checkpoint import checkpoint_config
+    from farm_warp.training.config import set_num_envs, set_seed
+    from farm_warp.training.presets import make_config
+
+    if start is not None and start.mode in ("resume", "init"):
+        cfg = checkpoint_config(start.checkpoint)
+        exact = start.mode == "resume"
+        refuse_ignored_config_flags(args, cfg, start.checkpoint.get("path", "checkpoint"), exact=exact)
+        if not exact:  # a new run: its own noise and episodes, and the precision asked for
             if "seed" in args.given:
                 set_seed(cfg, args.seed)
             if args.bf16:
@@ -441,19 +497,8 @@ def run_config(args, device: str, out: Path):
                 set_num_envs(cfg, args.num_envs)
         if args.iterations:
             cfg.iterations = args.iterations
-        if resume is not None and args.out is None:
-            out = Path(resume["path"]).parent.parent  # runs/x/checkpoints/latest.pt -> runs/x
-        specs = args.motions or source.get("motion_specs") or None
-        start = Start.resume(resume) if resume is not None else Start.init_from(source)  # source is init
     else:
-        base = base_cfg = start = None
-        if args.stage == "farm":
-            if not args.base_checkpoint:
-                raise ValueError("--stage farm needs --base-checkpoint (a checkpoint of --stage base)")
-            base = load_checkpoint(args.base_checkpoint)
-            base_cfg = checkpoint_config(base)
-            start = Start.fine_tune(base)
-        # FARM continues its base: the base's preset (env and recipe) unless --preset says otherwise
+        base_cfg = checkpoint_config(start.checkpoint) if start is not None else None  # FARM's base
         default = base_cfg.preset if base_cfg is not None and base_cfg.preset in PRESETS else None
         preset = args.preset or default or ("fast" if device.startswith("cuda") else "small")
         cfg = make_config(
@@ -468,25 +513,12 @@ def run_config(args, device: str, out: Path):
         )
         if base_cfg is not None:  # the experts copy the base's transformer: its sizes, whatever the preset
             cfg.policy = dataclasses.replace(base_cfg.policy, kind=cfg.policy.kind, moe=cfg.policy.moe)
-        specs = args.motions or (base or {}).get("motion_specs") or None
     if args.base_checkpoint and cfg.stage == "base":
         raise ValueError(
             "--base-checkpoint is the base policy of --stage mine and farm; a base run starts "
             "from a policy with --init-from"
         )
-    if args.physics:  # --resume refused another engine above (refuse_ignored_config_flags)
-        cfg.env.sim.physics = args.physics
-    apply_overrides(cfg, args.set)
-    if args.eval_every is not None:
-        cfg.evaluation.every = args.eval_every
-    if args.target_success is not None:
-        cfg.evaluation.target_success = args.target_success
-    if args.time_limit is not None:
-        cfg.time_limit_min = args.time_limit
-    if args.keep_checkpoints:
-        cfg.keep_checkpoints = True
-    cfg.validate()
-    return cfg, specs, start, out
+    return cfg
 
 
 def run_motions(args, specs, start, device: str, progress: bool):

@@ -1,6 +1,7 @@
 """The tracking env on CPU: kernels against torch references, resets, terminations, determinism."""
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ import torch_reference as ref
 from farm_warp import skeleton as sk
 from farm_warp.env import EnvConfig, TerrainConfig, TrackingEnv
 from farm_warp.env.config import Term
+from farm_warp.env.reward_terms import REWARD_TERMS
 
 
 def _sim(env):
@@ -65,27 +67,13 @@ def test_reward_and_metrics_match_the_torch_reference(embedded_library, physics)
     cfg.reward.rot.scale = 3.0
     cfg.reward.power.cap = 31e3  # W: random absolute targets give 29-39 kW here, so it binds for some envs
     env = TrackingEnv(cfg, embedded_library, "cpu")
-    assert env.reward_terms == tuple(cfg.reward.terms()) == tuple(f.name for f in dataclasses.fields(cfg.reward))
+    assert env.reward_terms == tuple(cfg.reward.terms()) == tuple(REWARD_TERMS)
     assert len(env.reward_terms) == env.info["reward_terms"].shape[1]
     for s in range(8):
         env.step(_random_actions(5, 100 + s))
     reward, terminated, truncated, info = env.measure()
-    pos, quat, lin, ang = _sim(env)
-    now = {k: v[:, 0] for k, v in env.now.torch.items() if k != "time"}
-    step = torch.as_tensor(env._step.numpy())
-    r, terms, g, l, worst = ref.reward(
-        pos,
-        quat,
-        lin,
-        ang,
-        now["pos"],
-        now["quat"],
-        now["lin_vel"],
-        now["ang_vel"],
-        env.art.power,
-        step,
-        env.config.reward,
-    )
+    r, terms, g, l, worst, checked = ref.reward(ref.torch_state(env), env.config.reward, info["reward_terms"])
+    assert set(ref.BUILT_IN) <= set(checked)
     torch.testing.assert_close(info["reward_terms"], terms, atol=1e-5, rtol=1e-4)
     torch.testing.assert_close(reward, r, atol=1e-5, rtol=1e-4)
     torch.testing.assert_close(info["mpjpe_g"], g, atol=1e-6, rtol=1e-5)
@@ -102,68 +90,98 @@ def test_a_bad_reward_term_is_refused_by_name():
     from farm_warp.env.config import RewardConfig
 
     for name, bad in [("pos", Term(0.5, 100.0, cap=5.0)), ("power", Term(1e-5, cap=0.0)), ("vel", Term(-1.0, 0.5))]:
-        reward = dataclasses.replace(RewardConfig(), **{name: bad})
+        reward = RewardConfig().with_terms(**{name: bad})
         with pytest.raises(ValueError, match=f"RewardConfig.{name}: "):
             reward.validate()
     RewardConfig().validate()
+    with pytest.raises(ValueError, match=r"unknown terms \['speed'\]"):
+        RewardConfig(speed=Term(1.0))
 
 
-def test_a_reward_term_of_another_form_is_one_table_entry_and_one_function(embedded_library):
-    """An action-rate penalty, -w |a_t - a_(t-1)|^2 (zero previous actions after a reset), added by
-    a subclass of the table and a Warp function registered here; the kernel, the term names and
-    the torch reference follow, and the step still replays as captured graphs."""
-    import warp as wp
+@pytest.fixture
+def penalty_plugin(monkeypatch):
+    """tests/recipes/penalty_terms.py, docs/extending.md's recipe, loaded as a plugin; its terms
+    unregistered afterwards."""
+    import importlib
+    import sys
 
-    from farm_warp.env.config import RewardConfig, term
-    from farm_warp.kernels.rewards import MEASURES, TrackingState, reward_term
+    from farm_warp.env.reward_terms import unregister_reward_term
+    from farm_warp.registry import PLUGINS_ENV, load_plugins
 
-    @reward_term("action_rate")
-    @wp.func
-    def action_rate(i: int, s: TrackingState) -> float:
-        e = float(0.0)
-        for j in range(s.actions.shape[1]):
-            d = s.actions[i, j] - s.previous_actions[i, j]
-            e += d * d
-        return e
-
-    @dataclasses.dataclass
-    class WithActionRate(RewardConfig):
-        action_rate: Term = term(0.02)
-
+    monkeypatch.syspath_prepend(str(Path(__file__).parent / "recipes"))
+    monkeypatch.setenv(PLUGINS_ENV, "penalty_terms")
+    sys.modules.pop("penalty_terms", None)
+    assert "penalty_terms" in load_plugins()
     try:
-        cfg = EnvConfig(num_envs=4, seed=5, reward=WithActionRate(), termination_distance=None)
-        env = TrackingEnv(cfg, embedded_library, "cpu")
-        assert env.reward_terms[-1] == "action_rate" and env.info["reward_terms"].shape[1] == len(env.reward_terms)
-        previous = torch.zeros(4, sk.NUM_DOFS)
-        saved = None
-        for s in range(6):
-            if s == 2:
-                saved = env.state_dict()  # the action history is part of the env's state
-            if s == 4:  # a reset clears it; a restored state brings it back
-                env.reset()
-                previous.zero_()
-            actions = _random_actions(4, 300 + s)
-            _, reward, *_ = env.step(actions)
-            pos, quat, lin, ang = _sim(env)
-            now = {k: v[:, 0] for k, v in env.now.torch.items() if k != "time"}
-            r, terms, *_ = ref.reward(
-                pos, quat, lin, ang, now["pos"], now["quat"], now["lin_vel"], now["ang_vel"],
-                env.art.power, env.info["step"], cfg.reward,
-                errors={"action_rate": (actions - previous).pow(2).sum(-1)},
-            )  # fmt: skip
-            torch.testing.assert_close(env.info["reward_terms"], terms, atol=1e-5, rtol=1e-4)
-            torch.testing.assert_close(reward, r, atol=1e-5, rtol=1e-4)
-            assert (env.info["reward_terms"][:, -1] < 0).all()
-            previous = actions
-        assert saved is not None and "previous_actions" in saved
-        env.load_state_dict(saved)
-        assert torch.equal(env.state_dict()["previous_actions"], saved["previous_actions"])
-        assert saved["previous_actions"].abs().sum() > 0
-        old = {k: v for k, v in saved.items() if k != "previous_actions"}  # saved before the history was kept
-        env.load_state_dict(old)
-        assert env.state_dict()["previous_actions"].abs().sum() == 0
+        yield importlib.import_module("penalty_terms")
     finally:
-        del MEASURES["action_rate"]
+        for name in ("action_rate", "hinge_speed"):
+            unregister_reward_term(name)
+        sys.modules.pop("penalty_terms", None)
+
+
+def test_a_penalty_term_is_one_plugin_file(penalty_plugin, embedded_library):
+    """The recipe's action-rate and hinge-speed penalties join the table from their file alone: the
+    kernel, the term names, the torch reference (their own) and the env's saved state follow, and
+    the step still replays as captured graphs."""
+    from farm_warp.env.config import RewardConfig
+
+    assert tuple(RewardConfig().terms())[-2:] == ("action_rate", "hinge_speed")
+    assert RewardConfig().action_rate == Term(0.02)
+    cfg = EnvConfig(num_envs=4, seed=5, termination_distance=None)
+    env = TrackingEnv(cfg, embedded_library, "cpu")
+    assert env.reward_terms[-2:] == ("action_rate", "hinge_speed")
+    assert env.info["reward_terms"].shape[1] == len(env.reward_terms)
+    previous = torch.zeros(4, sk.NUM_DOFS)
+    saved = None
+    for s in range(6):
+        if s == 2:
+            saved = env.state_dict()  # the action history is part of the env's state
+        if s == 4:  # a reset clears it; a restored state brings it back
+            env.reset()
+            previous.zero_()
+        actions = _random_actions(4, 300 + s)
+        _, reward, *_ = env.step(actions)
+        r, terms, *_, checked = ref.reward(ref.torch_state(env, previous), cfg.reward)
+        assert checked == list(env.reward_terms)  # every term has a reference: nothing unchecked
+        torch.testing.assert_close(env.info["reward_terms"], terms, atol=1e-5, rtol=1e-4)
+        torch.testing.assert_close(reward, r, atol=1e-5, rtol=1e-4)
+        assert (env.info["reward_terms"][:, -2:] < 0).all()
+        previous = actions
+    assert saved is not None and "previous_actions" in saved
+    env.load_state_dict(saved)
+    assert torch.equal(env.state_dict()["previous_actions"], saved["previous_actions"])
+    assert saved["previous_actions"].abs().sum() > 0
+    old = {k: v for k, v in saved.items() if k != "previous_actions"}  # saved before the history was kept
+    env.load_state_dict(old)
+    assert env.state_dict()["previous_actions"].abs().sum() == 0
+
+
+def test_a_checkpoint_keeps_the_reward_it_was_trained_with(penalty_plugin):
+    """A checkpoint saved before a term was registered loads it at weight 0 and says so in one line;
+    its own terms keep their values, and --set can still turn the new one on."""
+    from farm_warp.policy.files import load_checkpoint
+    from farm_warp.training.checkpoint import checkpoint_config, reward_note
+    from farm_warp.utils.configs import apply_overrides
+
+    ckpt = load_checkpoint(Path(__file__).parents[1] / "checkpoints" / "base_fast.pt")
+    cfg = checkpoint_config(ckpt)
+    reward = cfg.env.reward
+    assert reward.missing == ("action_rate", "hinge_speed")
+    assert reward.action_rate == Term(0.0) and reward.hinge_speed == Term(0.0, cap=1e4)
+    assert reward.pos == Term(0.5, 100.0)
+    note = reward_note(cfg, "base_fast.pt")
+    assert note is not None and "\n" not in note
+    assert "base_fast.pt was trained without action_rate, hinge_speed: at weight 0" in note
+    apply_overrides(cfg, ["env.reward.action_rate.weight=0.01"])
+    assert cfg.env.reward.action_rate == Term(0.01)
+    from farm_warp.training.config import TrainConfig
+    from farm_warp.training.presets import make_config
+    from farm_warp.utils.configs import from_dict, to_dict
+
+    fresh = make_config("base", "small")
+    again = from_dict(TrainConfig, to_dict(fresh))
+    assert again == fresh and again.env.reward.missing == () and reward_note(again, "x") is None
 
 
 def test_the_reference_state_has_zero_error_and_maximal_reward(embedded_library):

@@ -12,7 +12,7 @@ from farm_warp.articulation import HumanoidWorlds, SimConfig
 from farm_warp.articulation.config import ENGINES, register_engine
 from farm_warp.articulation.mujoco_c import MuJoCoCEngine
 from farm_warp.articulation.step_graph import Segment
-from farm_warp.motion.formats import FORMATS, register_motion_format
+from farm_warp.motion.formats import FORMATS, register_motion_format, unregister_motion_format
 from farm_warp.policy.config import POLICY_KINDS, register_policy_kind
 from farm_warp.policy.kinds import Actor
 
@@ -154,7 +154,8 @@ def read_hinge_csv(path):
 def hinge_csv():
     register_motion_format("hinge_csv", (".csv",), read_hinge_csv, "hinge-angle .csv")
     yield "hinge_csv"
-    del FORMATS["hinge_csv"]
+    unregister_motion_format("hinge_csv")
+    assert "hinge_csv" not in FORMATS
 
 
 def test_a_registered_motion_format_loads_and_is_named_by_the_help(hinge_csv, tmp_path, capsys):
@@ -171,9 +172,12 @@ def test_a_registered_motion_format_loads_and_is_named_by_the_help(hinge_csv, tm
         quat = np.tile([0.0, 0.0, 0.0, 1.0], (40, 1))
         np.savetxt(folder / f"{name}.csv", np.column_stack([root, quat, q]), delimiter=",")
     (folder / "notes.csv").write_text("1,2,3\n")  # the reader's own error: skipped, named
+    (folder / "header.csv").write_text("x,y,z\n")  # np.loadtxt's ValueError: skipped and named too
     library = load_motions([str(folder)], progress=False)
     assert sorted(library.names) == ["nod", "sway"] and library.datasets == ["mine"]
-    assert "notes.csv: expected 76 columns, got 3" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "notes.csv: expected 76 columns, got 3" in err
+    assert "header.csv: cannot be read (ValueError: " in err
     assert "hinge-angle .csv" in motion_sources()
 
 

@@ -336,7 +336,7 @@ def _reference_update(policy, cfg: PPOConfig, storage, last_values, generator) -
     advantages, returns = ppo.returns(storage, last_values)
     policy.value_norm.update(returns)
     obs = storage.flat_obs()
-    flat = {k: storage.flat(k) for k in ("actions", "log_probs", "ref_body_speed")}
+    flat = {k: storage.flat(k) for k in ("actions", "log_probs", "labels")}
     adv = losses.normalize_advantages(advantages).flatten()
     ret_n, old_v_n = policy.value_norm(returns).flatten(), policy.value_norm(storage.values).flatten()
     total = adv.shape[0]
@@ -350,7 +350,7 @@ def _reference_update(policy, cfg: PPOConfig, storage, last_values, generator) -
             mean, aux = policy.actor(norm)
             logp = policy.distribution(mean).log_prob(flat["actions"][idx]).sum(-1)
             actor_loss, clip_frac = losses.surrogate_loss(logp, flat["log_probs"][idx], adv[idx], cfg.clip)
-            aux_loss, aux_stats = policy.actor.auxiliary_loss(aux, flat["ref_body_speed"][idx])
+            aux_loss, aux_stats = policy.actor.auxiliary_loss(aux, flat["labels"][idx])
             c_loss = losses.value_loss(policy.value(norm), old_v_n[idx], ret_n[idx], cfg.value_clip)
             kl = (flat["log_probs"][idx] - logp).mean()
             ppo.actor_opt.zero_grad(set_to_none=True)

@@ -1,7 +1,6 @@
 """Training end to end on CPU: a real learning signal, exact resume, mining and FARM fine-tuning."""
 
 import csv
-import dataclasses
 import json
 from pathlib import Path
 
@@ -218,7 +217,7 @@ def test_configs_from_before_the_reward_table_load_with_the_same_reward():
     assert "w_pos" in ckpt["config"]["env"]["reward"]
     reward = checkpoint_config(ckpt).env.reward
     # the defaults have not moved since, but for the power penalty's cap (added later: None there)
-    assert reward == dataclasses.replace(RewardConfig(), power=Term(1e-5, None, 5))
+    assert reward == RewardConfig().with_terms(power=Term(1e-5, None, 5))
     flat = {"w_pos": 0.7, "k_pos": 50.0, "power_coef": 2e-5, "power_free_steps": 3}
     assert upgrade_config({"env": {"reward": flat}})["env"]["reward"] == {
         "pos": {"weight": 0.7, "scale": 50.0},

@@ -67,42 +67,78 @@ def terrain_obs(body_pos, body_quat, points: int, spacing: float, ground_height=
     return body_pos[:, 0, 2:3] - h
 
 
-def reward(
-    body_pos,
-    body_quat,
-    body_lin_vel,
-    body_ang_vel,
-    ref_pos,
-    ref_quat,
-    ref_lin_vel,
-    ref_ang_vel,
-    power,
-    episode_step,
-    cfg,
-    errors=None,
-):
-    """Sim and reference (N, 24, ...) -> reward (N,), terms (N, T), mpjpe_g, mpjpe_l, max error.
-    ``errors``: the measures of terms beyond the built-in ones, by name, (N,) each."""
-    d = body_pos - ref_pos
-    measured = {  # the kernels' measures, by the reward table's names
-        "pos": d.pow(2).sum(-1).mean(-1),
-        "rot": rot.angle_between(body_quat, ref_quat).pow(2).mean(-1),
-        "vel": (body_lin_vel - ref_lin_vel).pow(2).sum(-1).mean(-1),
-        "ang_vel": (body_ang_vel - ref_ang_vel).pow(2).sum(-1).mean(-1),
-        "root_height": (body_pos[:, 0, 2] - ref_pos[:, 0, 2]).pow(2),
-        "power": power,
-        **(errors or {}),
+def mpjpe_global(sim: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
+    """(..., 24, 3) -> (...): mean over the bodies of |sim - ref|, m."""
+    return (sim - ref).norm(dim=-1).mean(dim=-1)
+
+
+def mpjpe_local(sim: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
+    """The same after subtracting each pose's root."""
+    return ((sim - sim[..., :1, :]) - (ref - ref[..., :1, :])).norm(dim=-1).mean(dim=-1)
+
+
+def torch_state(env, previous_actions: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    """The env's TrackingState (kernels/rewards.py) as torch tensors, (N, ...) each, the bodies
+    (N, 24, ...), the hinges alone as hinge_q / hinge_qd (N, 69) and ref_hinge_q / ref_hinge_qd:
+    what a term's torch reference reads. ``previous_actions``: the actions of the
+    step before (zero after a reset), which the test keeps itself."""
+    a, now = env.art, {k: v[:, 0] for k, v in env.now.torch.items() if k != "time"}
+    state = {
+        "joint_q": torch.cat([a.root_pos, a.root_quat, a.joint_q], 1),  # (N, 76) as TrackingState.joint_q
+        "body_pos": a.body_pos.clone(),
+        "body_quat": a.body_quat.clone(),
+        "body_lin_vel": a.body_lin_vel.clone(),
+        "body_ang_vel": a.body_ang_vel.clone(),
+        "hinge_q": a.joint_q.clone(),
+        "hinge_qd": a.joint_qd.clone(),
+        "ref_pos": now["pos"],
+        "ref_quat": now["quat"],
+        "ref_lin_vel": now["lin_vel"],
+        "ref_ang_vel": now["ang_vel"],
+        "ref_hinge_q": env.reference.torch["joint_q"].clone(),
+        "ref_hinge_qd": env.reference.torch["joint_qd"].clone(),
+        "actions": a.actions.clone(),
+        "previous_actions": torch.zeros_like(a.actions) if previous_actions is None else previous_actions,
+        "power": a.power.clone(),
+        "episode_step": env.info["step"].clone(),
     }
-    columns = []
-    for name, t in cfg.terms().items():
-        e = measured[name]
+    return state
+
+
+BUILT_IN = {  # the built-in terms' measures, written apart from the kernels
+    "pos": lambda s: (s["body_pos"] - s["ref_pos"]).pow(2).sum(-1).mean(-1),
+    "rot": lambda s: rot.angle_between(s["body_quat"], s["ref_quat"]).pow(2).mean(-1),
+    "vel": lambda s: (s["body_lin_vel"] - s["ref_lin_vel"]).pow(2).sum(-1).mean(-1),
+    "ang_vel": lambda s: (s["body_ang_vel"] - s["ref_ang_vel"]).pow(2).sum(-1).mean(-1),
+    "root_height": lambda s: (s["body_pos"][:, 0, 2] - s["ref_pos"][:, 0, 2]).pow(2),
+    "power": lambda s: s["power"],
+}
+
+
+def reward(state: dict[str, torch.Tensor], cfg, unchecked: torch.Tensor | None = None):
+    """A TrackingState (``torch_state``) -> reward (N,), terms (N, T), mpjpe_g, mpjpe_l, max error,
+    and the names of the terms it measured. Each term of the table ``cfg`` (a RewardConfig) is
+    measured by BUILT_IN or by its registered torch ``reference`` (env/reward_terms.py); a term with
+    neither takes its column from ``unchecked`` (the kernel's own, which this cannot check)."""
+    from farm_warp.env.reward_terms import REWARD_TERMS
+
+    columns, checked = [], []
+    for i, (name, t) in enumerate(cfg.terms().items()):
+        measure = BUILT_IN.get(name) or REWARD_TERMS[name].reference
+        if measure is None:
+            if unchecked is None:
+                raise ValueError(f"reward term {name!r} has no torch reference: pass the kernel's columns as unchecked")
+            columns.append(unchecked[:, i])
+            continue
+        e = measure(state)
         if t.scale is not None:
             r = t.weight * torch.exp(-t.scale * e)
         else:
             r = -t.weight * (e if t.cap is None else torch.where(e > t.cap, torch.full_like(e, t.cap), e))
-        counts = (episode_step > t.free_steps) | (t.free_steps == 0)
+        counts = (state["episode_step"] > t.free_steps) | (t.free_steps == 0)
         columns.append(torch.where(counts, r, torch.zeros_like(r)))
+        checked.append(name)
     terms = torch.stack(columns, dim=1)
-    dist = d.norm(dim=-1)
-    local = (body_pos - body_pos[:, :1]) - (ref_pos - ref_pos[:, :1])
-    return terms.sum(1), terms, dist.mean(-1), local.norm(dim=-1).mean(-1), dist.amax(-1)
+    body_pos, ref_pos = state["body_pos"], state["ref_pos"]
+    dist = (body_pos - ref_pos).norm(dim=-1)
+    return terms.sum(1), terms, mpjpe_global(body_pos, ref_pos), mpjpe_local(body_pos, ref_pos), dist.amax(-1), checked

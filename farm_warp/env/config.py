@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+import dataclasses
+from dataclasses import dataclass, field
 from typing import Literal
 
 from farm_warp.articulation.config import SimConfig
+from farm_warp.env.reward_terms import REWARD_TERMS, Term, term  # noqa: F401 (Term, term: the table's API)
 from farm_warp.kernels.layout import SELF_DIM, TARGET_DIM
 
 # FARM's frame-accelerated augmentation: each episode at v ~ U[1, 1.5]; the base stage plays v = 1.
@@ -39,46 +41,86 @@ class TerrainConfig:
             raise ValueError("rough terrain needs size >= 8 m and resolution > 0")
 
 
-@dataclass
-class Term:
-    """One reward term, measured by the Warp function registered under its name in the table
-    (kernels/rewards.py, ``@reward_term``): ``weight * exp(-scale * e)`` of its error e, or with no
-    scale the penalty ``-weight * min(e, cap)``. Zero for an episode's first ``free_steps`` steps."""
-
-    weight: float
-    scale: float | None = None
-    free_steps: int = 0
-    # A penalty's bound per env and step (None: unbounded). A few envs whose physics blows up can
-    # otherwise outweigh every other env's reward in the batch (docs/recipe.md, "PD control").
-    cap: float | None = None
-
-
-def term(weight: float, scale: float | None = None, free_steps: int = 0, cap: float | None = None):
-    """A RewardConfig field holding ``Term(weight, scale, free_steps, cap)``."""
-    return field(default_factory=lambda: Term(weight, scale, free_steps, cap))
-
-
-@dataclass
 class RewardConfig:
-    """The reward's table: r = sum over its terms, in this order (the logged ``reward/<name>``
-    and the columns of ``info["reward_terms"]`` follow it). A term is a field of type Term here
-    and a function of the same name in kernels/rewards.py (docs/extending.md)."""
+    """The reward's table: r = sum over its terms, in the registry's order (env/reward_terms.py;
+    the logged ``reward/<name>`` and the columns of ``info["reward_terms"]`` follow it). Every
+    registered term is in it, at its registered default unless given; ``cfg.pos`` reads a term and
+    ``--set env.reward.pos.weight=0.6`` changes one. A saved table (a checkpoint's config) that
+    lacks a term registered since loads it at weight 0 (``missing``): a checkpoint keeps the reward
+    it was trained with."""
 
-    pos: Term = term(0.5, 100.0)  # body positions, mean squared error, m^2
-    rot: Term = term(0.3, 10.0)  # body rotation angles, rad^2
-    vel: Term = term(0.1, 0.5)  # body linear velocities, (m/s)^2
-    ang_vel: Term = term(0.1, 0.1)  # body angular velocities, (rad/s)^2
-    root_height: Term = term(0.2, 100.0)  # the root's height, m^2
-    # PD power sum |tau qd|, W: off while PD settles after a reset; at most 0.2 a step (20 kW,
-    # beyond which the corpus holds only physics blow-ups: docs/results.md)
-    power: Term = term(1e-5, free_steps=5, cap=2e4)
+    _terms: dict[str, Term]
+    missing: tuple[str, ...]
+
+    def __init__(self, **terms: Term):
+        unknown = sorted(set(terms) - set(REWARD_TERMS))
+        if unknown:
+            raise ValueError(f"RewardConfig: unknown terms {unknown} (registered: {', '.join(REWARD_TERMS)})")
+        table = {n: terms[n] if n in terms else dataclasses.replace(e.default) for n, e in REWARD_TERMS.items()}
+        object.__setattr__(self, "_terms", table)
+        object.__setattr__(self, "missing", ())  # the terms a saved table lacked, loaded at weight 0
+
+    def __getattr__(self, name: str) -> Term:
+        terms = self.__dict__.get("_terms", {})
+        if name in terms:
+            return terms[name]
+        raise AttributeError(f"RewardConfig has no term {name!r} (it has: {', '.join(terms)})")
+
+    def __setattr__(self, name: str, value: Term) -> None:
+        if name not in self._terms or not isinstance(value, Term):
+            raise AttributeError(f"RewardConfig.{name}: set a registered term to a Term")
+        self._terms[name] = value
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, RewardConfig) and self._terms == other._terms
+
+    def __repr__(self) -> str:
+        return f"RewardConfig({', '.join(f'{k}={v}' for k, v in self._terms.items())})"
+
+    def __deepcopy__(self, memo: dict) -> RewardConfig:
+        return self.with_terms()
+
+    def with_terms(self, **terms: Term) -> RewardConfig:
+        """A copy with ``terms`` changed."""
+        out = RewardConfig(**{**{k: dataclasses.replace(v) for k, v in self._terms.items()}, **terms})
+        object.__setattr__(out, "missing", self.missing)
+        return out
 
     def terms(self) -> dict[str, Term]:
         """The terms by name, in the table's order."""
-        return {f.name: getattr(self, f.name) for f in fields(self) if isinstance(getattr(self, f.name), Term)}
+        return dict(self._terms)
+
+    # The config codec (utils/configs.py): the same shape as a dataclass of Term fields.
+    def config_children(self) -> dict[str, tuple[object, type]]:
+        return {k: (v, Term) for k, v in self._terms.items()}
+
+    def to_config_dict(self) -> dict:
+        return {k: dataclasses.asdict(v) for k, v in self._terms.items()}
+
+    @classmethod
+    def from_config_dict(cls, data: dict, where: str = "reward") -> RewardConfig:
+        if not isinstance(data, dict):
+            raise ValueError(f"{where}: expected a mapping, got {type(data).__name__}")
+        unknown = sorted(set(data) - set(REWARD_TERMS))
+        if unknown:
+            raise ValueError(
+                f"{where}: unknown reward terms {unknown} (registered: {', '.join(REWARD_TERMS)}; a term "
+                "from a plugin needs the plugin loaded, FARM_WARP_PLUGINS)"
+            )
+        terms = {}
+        for k, v in data.items():
+            if not isinstance(v, dict) or not set(v) <= {f.name for f in dataclasses.fields(Term)}:
+                raise ValueError(f"{where}.{k}: expected a term's weight, scale, free_steps and cap, got {v!r}")
+            terms[k] = Term(**v)
+        missing = tuple(n for n in REWARD_TERMS if n not in data)
+        for n in missing:  # a term registered after this table was saved: it did not count then
+            terms[n] = dataclasses.replace(REWARD_TERMS[n].default, weight=0.0)
+        out = cls(**terms)
+        object.__setattr__(out, "missing", missing)
+        return out
 
     def validate(self) -> None:
-        for name, t in self.terms().items():
+        for name, t in self._terms.items():
             if t.weight < 0 or (t.scale is not None and t.scale < 0) or t.free_steps < 0:
                 raise ValueError(
                     f"RewardConfig.{name}: weight, scale and free_steps must be >= 0 "

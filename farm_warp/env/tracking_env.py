@@ -456,7 +456,10 @@ class TrackingEnv:
         the captured step may hold the struct)."""
         a, now = self.art.arrays, self.now
         s = reward_kernels.TrackingState()
+        n = self.num_envs
         fields = {
+            "joint_q": a.joint_q.reshape((n, COORDS_PER_WORLD)),
+            "joint_qd": a.joint_qd.reshape((n, DOFS_PER_WORLD)),
             "body_q": a.body_q,
             "body_lin_vel": a.body_lin_vel,
             "body_qd": a.body_qd,
@@ -464,6 +467,8 @@ class TrackingEnv:
             "ref_quat": now.quat,
             "ref_lin_vel": now.lin_vel,
             "ref_ang_vel": now.ang_vel,
+            "ref_joint_q": self.reference.joint_q,
+            "ref_joint_qd": self.reference.joint_qd,
             "actions": a.actions,
             "previous_actions": self._previous_actions,
             "power": a.power,

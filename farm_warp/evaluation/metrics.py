@@ -1,21 +1,13 @@
-"""Tracking metrics on trajectories of body positions (..., 24, 3), in metres.
+"""Tracking metrics on trajectories of body positions (..., 24, 3), in metres, beside the
+per-step MPJPE that the reward kernel measures (kernels/rewards.py).
 
-MPJPE_g: mean over bodies of |sim - ref|. MPJPE_l: the same after subtracting each
-pose's root. Velocity / acceleration error: mean over bodies of the difference between
-first / second time differences of sim and ref (per frame, so m/frame and m/frame^2).
-Time is the first dimension of a trajectory."""
+Velocity / acceleration error: mean over bodies of the difference between first / second time
+differences of sim and ref (per frame, so m/frame and m/frame^2). Time is the first dimension
+of a trajectory."""
 
 from __future__ import annotations
 
 import torch
-
-
-def mpjpe_global(sim: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
-    return (sim - ref).norm(dim=-1).mean(dim=-1)
-
-
-def mpjpe_local(sim: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
-    return ((sim - sim[..., :1, :]) - (ref - ref[..., :1, :])).norm(dim=-1).mean(dim=-1)
 
 
 def velocity_error(sim: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:

@@ -31,7 +31,7 @@ def _save(fig, path: Path) -> Path:
 
 def expert_usage_pies(summary: dict[str, dict], path: Path, title: str = "") -> Path | None:
     """One pie per dataset: share of frames run with 0, 1, ..., E experts."""
-    groups = [(g, s["expert_share"]) for g, s in summary.items() if "expert_share" in s]
+    groups = [(g, s["route_share"]) for g, s in summary.items() if "route_share" in s]
     if not groups:
         return None
     plt = _pyplot()
@@ -57,7 +57,7 @@ def expert_usage_pies(summary: dict[str, dict], path: Path, title: str = "") -> 
 def expert_usage_vs_speed(results: list[ClipResult], path: Path, title: str = "") -> Path | None:
     """Per clip: the mean number of active experts against the reference's mean joint speed as
     played, with the rank correlation in the title (FARM's claim: faster motion, more experts)."""
-    points = [(r.mean_joint_speed, mean_active_experts(r)) for r in results if r.expert_share is not None]
+    points = [(r.mean_joint_speed, mean_route(r)) for r in results if r.route_share is not None]
     if len(points) < 2:
         return None
     speed, usage = np.array(points).T
@@ -71,8 +71,8 @@ def expert_usage_vs_speed(results: list[ClipResult], path: Path, title: str = ""
     return _save(fig, path)
 
 
-def mean_active_experts(result: ClipResult) -> float:
-    share = np.asarray(result.expert_share, dtype=float)
+def mean_route(result: ClipResult) -> float:
+    share = np.asarray(result.route_share, dtype=float)
     return float((share * np.arange(share.size)).sum())
 
 
@@ -99,7 +99,7 @@ def mpjpe_timeline(result: ClipResult, path: Path, speed: float) -> Path:
     experts were active (a base policy has none, so it gets no band)."""
     plt = _pyplot()
     err = 1000 * np.asarray(result.trace["mpjpe_g"])
-    share = result.expert_share  # None for a base policy
+    share = result.route_share  # None for a base policy
     t = np.arange(1, len(err) + 1) / 30.0
     if share is not None:
         fig, (ax, band) = plt.subplots(2, 1, figsize=(7, 3.6), sharex=True, gridspec_kw={"height_ratios": [5, 1]})
@@ -114,7 +114,7 @@ def mpjpe_timeline(result: ClipResult, path: Path, speed: float) -> Path:
     if share is not None:
         from matplotlib.colors import ListedColormap
 
-        experts = np.asarray(result.trace["experts"])
+        experts = np.asarray(result.trace["route"])
         levels = len(share)
         band.imshow(
             experts[None],

@@ -41,12 +41,12 @@ def summarize_group(results: list[ClipResult]) -> dict:
     for m in METRICS:
         out[m] = _mean([getattr(r, m) for r in ok])
         out[f"{m}_all"] = _mean([getattr(r, m) for r in results])
-    shares = [(r.expert_share, r.frames) for r in results if r.expert_share is not None]
+    shares = [(r.route_share, r.frames) for r in results if r.route_share is not None]
     if shares:
         frames = np.array([f for _, f in shares], dtype=float)
         matrix = np.array([s for s, _ in shares])
         share = (matrix * frames[:, None]).sum(0) / max(frames.sum(), 1.0)
-        out["expert_share"] = [float(x) for x in share]
+        out["route_share"] = [float(x) for x in share]
     return out
 
 
@@ -147,9 +147,9 @@ def band_table(summaries: dict[str, dict[str, dict]], threshold: float) -> str:
             cells += [_fmt(v["success_rate"]), f"{v['failures']} / {v['falls']} of {v['clips']}"]
             cells += [_fmt(v["mpjpe_g"]), _fmt(v["mpjpe_l"])]
         rows.append(f"| {label} | " + " | ".join(cells) + " |")
-    moe = {label: s for label, s in summaries.items() if "expert_share" in s[TOTAL]}
+    moe = {label: s for label, s in summaries.items() if "route_share" in s[TOTAL]}
     if moe:
-        experts = len(next(iter(moe.values()))[TOTAL]["expert_share"])
+        experts = len(next(iter(moe.values()))[TOTAL]["route_share"])
         rows += [
             "",
             "Frames by number of active experts (%), and the mean number active, per band.",
@@ -159,7 +159,7 @@ def band_table(summaries: dict[str, dict[str, dict]], threshold: float) -> str:
         ]
         for label, s in moe.items():
             for g in groups:
-                share = s[g]["expert_share"]
+                share = s[g]["route_share"]
                 mean = sum(k * x for k, x in enumerate(share))
                 rows.append(f"| {label} | {g} | " + " | ".join(_fmt(100 * x) for x in share) + f" | {mean:.2f} |")
     return "\n".join(rows) + "\n"
@@ -222,13 +222,13 @@ def write_clip_csv(results: list[ClipResult], path: Path) -> None:
         "vel_error_mm_per_frame",
         "acc_error_mm_per_frame2",
         "mean_joint_speed_m_s",
-        "expert_share",
+        "route_share",
     ]
     with atomic_path(path, suffix=".csv") as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(fields)
         for r in results:
-            share = "" if r.expert_share is None else " ".join(f"{x:.4f}" for x in r.expert_share)
+            share = "" if r.route_share is None else " ".join(f"{x:.4f}" for x in r.route_share)
             w.writerow(
                 [
                     r.name,

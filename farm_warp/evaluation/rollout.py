@@ -46,7 +46,7 @@ class ClipResult:
     acc_error: float  # mm/frame^2
     mean_joint_speed: float  # m/s of the reference as played (x speed)
     survived_frames: int  # steps before global MPJPE first exceeded 0.5 m (= frames on success)
-    expert_share: list[float] | None = None  # fraction of frames with 0, 1, ..., E active experts
+    route_share: list[float] | None = None  # fraction of frames on each route (FARM: 0, 1, ..., E active experts)
     trace: dict[str, np.ndarray] = field(default_factory=dict)  # per-frame series of recorded clips
     clip_frames: int = 0  # the clip's stored frames, as data import and inspect count them
 
@@ -255,7 +255,7 @@ class ClipTrace:
 
     def __init__(self, env: TrackingEnv, i: int):
         self.i = i
-        names = ("mpjpe_g", "experts", "sim_pos", "ref_pos", "sim_quat", "ref_quat")
+        names = ("mpjpe_g", "route", "sim_pos", "ref_pos", "sim_quat", "ref_quat")
         self.series: dict[str, list] = {k: [] for k in names}
         self._poses(env)
 
@@ -268,7 +268,7 @@ class ClipTrace:
 
     def add(self, env: TrackingEnv, route: torch.Tensor | None) -> None:
         self.series["mpjpe_g"].append(float(env.info["mpjpe_g"][self.i]))
-        self.series["experts"].append(int(route[self.i]) if route is not None else 0)
+        self.series["route"].append(int(route[self.i]) if route is not None else 0)
         self._poses(env)
 
     def arrays(self) -> dict[str, np.ndarray]:
@@ -378,7 +378,7 @@ def clip_result(
         acc_error=1000 * float(sums["acc"]) / max(float(sums["acc_frames"]), 1.0),
         mean_joint_speed=float(frame_joint_speed(motions, c).mean()) * speed,
         survived_frames=int(sums["survived"]),
-        expert_share=(sums["routes"] / f).tolist() if routes else None,
+        route_share=(sums["routes"] / f).tolist() if routes else None,
         trace=trace,
         clip_frames=info.num_frames,
     )

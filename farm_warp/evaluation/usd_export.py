@@ -109,7 +109,7 @@ def export_clip(result: ClipResult, path: Path) -> Path:
         stage.SetDefaultPrim(world.GetPrim())
         world.GetPrim().SetCustomDataByKey("farm_warp:clip", result.name)
         world.GetPrim().SetCustomDataByKey("farm_warp:success", bool(result.success))
-        experts = np.concatenate([[0], np.asarray(tr.get("experts", np.zeros(frames - 1)), dtype=int)])[:frames]
+        experts = np.concatenate([[0], np.asarray(tr.get("route", np.zeros(frames - 1)), dtype=int)])[:frames]
         colours = [_rgb(EXPERT_COLOURS[min(int(k), len(EXPERT_COLOURS) - 1)]) for k in experts]
         _add_humanoid(stage, "/World/Simulated", tr["sim_pos"], tr["sim_quat"], colours, None)
         _add_humanoid(stage, "/World/Reference", tr["ref_pos"], tr["ref_quat"], GHOST_COLOUR, GHOST_OPACITY)

@@ -31,8 +31,8 @@ def clip_video(result: ClipResult, path: Path, speed: float = 1.0, stride: int =
         raise ValueError(f"clip {result.name} was not recorded; pass its name in record=")
     frames = tr["sim_pos"].shape[0]
     experts = None
-    if result.expert_share is not None:
-        experts = np.concatenate([[0], np.asarray(tr["experts"], dtype=int)])[:frames]
+    if result.route_share is not None:
+        experts = np.concatenate([[0], np.asarray(tr["route"], dtype=int)])[:frames]
     status = "success" if result.success else "failed"
     return render(
         tr["ref_pos"],

@@ -1,29 +1,34 @@
 """Tracking reward, terminations, truncations and per-step metrics, in one fused pass per env.
 
-The reward is a sum over the terms of env/config.py's RewardConfig table: a term named ``x``
-is measured by the Warp function registered as ``@reward_term("x")``, which returns its error
-(or penalty) e for env i from the :class:`TrackingState`; the table's entry says how e counts:
-``weight * exp(-scale * e)`` or, without a scale, ``-weight * min(e, cap)`` (kernel below). The kernel
-for a table is built once with every term's function unrolled into it (``wp.static``).
+The reward is a sum over the terms of the reward table (env/config.py's RewardConfig, built
+from the registry of env/reward_terms.py): a term named ``x`` is measured by the Warp function
+registered for it, which returns its error (or penalty) e for env i from the
+:class:`TrackingState`; the table's entry says how e counts: ``weight * exp(-scale * e)`` or,
+without a scale, ``-weight * min(e, cap)`` (kernel below). The kernel for a table is built once
+with every term's function unrolled into it (``wp.static``).
 """
 
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
 
 import warp as wp
 
+from farm_warp.env.reward_terms import REWARD_TERMS, Term, reward_term  # noqa: F401 (the terms' API)
 from farm_warp.kernels.math import quat_angle
+from farm_warp.registry import resolve
 from farm_warp.skeleton import NUM_BODIES
 
 
 @wp.struct
 class TrackingState:
-    """What a reward term reads. Per env i: its bodies (rows i * 24 .. i * 24 + 23 of the flat
-    arrays), the reference now (frame 0 of ref_*), this step's actions and the last step's
-    (zero after a reset), the PD power, and the step count of the episode."""
+    """What a reward term reads, after the step's physics. Per env i: its joint coordinates and
+    velocities (row i: the free root, then the 69 hinges), its bodies (rows i * 24 .. i * 24 + 23
+    of the flat arrays), the reference now (frame 0 of ref_*, and its hinges), this step's actions
+    and the last step's (zero after a reset), the PD power, and the step count of the episode."""
 
+    joint_q: wp.array2d[float]  # (N, 76): root position xyz, root quaternion xyzw, 69 hinge angles (rad)
+    joint_qd: wp.array2d[float]  # (N, 75): the free root's 6 velocity coordinates (Newton's), 69 hinges (rad/s)
     body_q: wp.array[wp.transform]
     body_lin_vel: wp.array[wp.vec3]  # each body origin's velocity, world frame
     body_qd: wp.array[wp.spatial_vector]  # (COM velocity, angular velocity), world frame
@@ -31,72 +36,62 @@ class TrackingState:
     ref_quat: wp.array3d[wp.quat]
     ref_lin_vel: wp.array3d[wp.vec3]
     ref_ang_vel: wp.array3d[wp.vec3]
+    ref_joint_q: wp.array2d[float]  # (N, 69) the reference's hinge angles now, rad
+    ref_joint_qd: wp.array2d[float]  # (N, 69) rad/s
     actions: wp.array2d[float]  # (N, 69) in [-1, 1] as the policy gave them
     previous_actions: wp.array2d[float]
     power: wp.array[float]  # (N,) mean over substeps of sum |tau qd|, W
     episode_step: wp.array[wp.int32]
 
 
-MEASURES: dict[str, Callable] = {}  # term name -> its Warp function (i: int, s: TrackingState) -> float
+def mean_over_bodies(body_error):
+    """A term's measure from a per-body one: the mean over env i's 24 bodies of
+    ``body_error(i, b, s)`` (a Warp function of the env, the body and the state)."""
+
+    @wp.func
+    def measure(i: int, s: TrackingState) -> float:
+        e = float(0.0)
+        for b in range(NUM_BODIES):
+            e += wp.static(body_error)(i, b, s)
+        return e / float(NUM_BODIES)
+
+    return measure
 
 
-def reward_term(name: str):
-    """Register a Warp function as the measure of the reward table's term ``name``."""
-
-    def register(func):
-        MEASURES[name] = func
-        return func
-
-    return register
-
-
-@reward_term("pos")
 @wp.func
-def body_position_error(i: int, s: TrackingState) -> float:
-    """Mean over the bodies of the squared position error, m^2."""
-    e = float(0.0)
-    for b in range(NUM_BODIES):
-        d = wp.transform_get_translation(s.body_q[i * NUM_BODIES + b]) - s.ref_pos[i, 0, b]
-        e += wp.dot(d, d)
-    return e / float(NUM_BODIES)
+def body_position_sq(i: int, b: int, s: TrackingState) -> float:
+    """Squared position error of one body, m^2."""
+    d = wp.transform_get_translation(s.body_q[i * NUM_BODIES + b]) - s.ref_pos[i, 0, b]
+    return wp.dot(d, d)
 
 
-@reward_term("rot")
 @wp.func
-def body_rotation_error(i: int, s: TrackingState) -> float:
-    """Mean over the bodies of the squared angle between simulated and reference rotation, rad^2."""
-    e = float(0.0)
-    for b in range(NUM_BODIES):
-        angle = quat_angle(
-            wp.quat_inverse(wp.transform_get_rotation(s.body_q[i * NUM_BODIES + b])) * s.ref_quat[i, 0, b]
-        )
-        e += angle * angle
-    return e / float(NUM_BODIES)
+def body_rotation_sq(i: int, b: int, s: TrackingState) -> float:
+    """Squared angle between one body's simulated and reference rotation, rad^2."""
+    angle = quat_angle(wp.quat_inverse(wp.transform_get_rotation(s.body_q[i * NUM_BODIES + b])) * s.ref_quat[i, 0, b])
+    return angle * angle
 
 
-@reward_term("vel")
 @wp.func
-def body_velocity_error(i: int, s: TrackingState) -> float:
-    """Mean over the bodies of the squared linear velocity error, (m/s)^2."""
-    e = float(0.0)
-    for b in range(NUM_BODIES):
-        d = s.body_lin_vel[i * NUM_BODIES + b] - s.ref_lin_vel[i, 0, b]
-        e += wp.dot(d, d)
-    return e / float(NUM_BODIES)
+def body_velocity_sq(i: int, b: int, s: TrackingState) -> float:
+    """Squared linear velocity error of one body's origin, (m/s)^2."""
+    d = s.body_lin_vel[i * NUM_BODIES + b] - s.ref_lin_vel[i, 0, b]
+    return wp.dot(d, d)
 
 
-@reward_term("ang_vel")
 @wp.func
-def body_angular_velocity_error(i: int, s: TrackingState) -> float:
-    """Mean over the bodies of the squared angular velocity error, (rad/s)^2."""
-    e = float(0.0)
-    for b in range(NUM_BODIES):
-        d = wp.spatial_bottom(s.body_qd[i * NUM_BODIES + b]) - s.ref_ang_vel[i, 0, b]
-        e += wp.dot(d, d)
-    return e / float(NUM_BODIES)
+def body_angular_velocity_sq(i: int, b: int, s: TrackingState) -> float:
+    """Squared angular velocity error of one body, (rad/s)^2."""
+    d = wp.spatial_bottom(s.body_qd[i * NUM_BODIES + b]) - s.ref_ang_vel[i, 0, b]
+    return wp.dot(d, d)
 
 
-@reward_term("root_height")
+body_position_error = mean_over_bodies(body_position_sq)
+body_rotation_error = mean_over_bodies(body_rotation_sq)
+body_velocity_error = mean_over_bodies(body_velocity_sq)
+body_angular_velocity_error = mean_over_bodies(body_angular_velocity_sq)
+
+
 @wp.func
 def root_height_error(i: int, s: TrackingState) -> float:
     """Squared error of the root's height, m^2."""
@@ -104,7 +99,6 @@ def root_height_error(i: int, s: TrackingState) -> float:
     return dh * dh
 
 
-@reward_term("power")
 @wp.func
 def pd_power(i: int, s: TrackingState) -> float:
     """The PD's mechanical power, sum over the joints of |tau qd|, W (a penalty)."""
@@ -124,21 +118,16 @@ class RewardParams:
     auto_reset: int
 
 
-def unknown_terms(names: tuple[str, ...]) -> list[str]:
-    """The table's terms that no registered function measures."""
-    return [n for n in names if n not in MEASURES]
-
-
 def tracking_reward_kernel(names: tuple[str, ...]):
     """The fused reward, termination and metrics kernel for the terms ``names`` (the table's order),
     built once for each list of measure functions."""
-    missing = unknown_terms(names)
+    missing = [n for n in names if n not in REWARD_TERMS]
     if missing:
         raise ValueError(
-            f"reward terms {missing} have no measure: register a Warp function with @reward_term(name) "
-            f"(kernels/rewards.py; registered: {', '.join(MEASURES)})"
+            f"reward terms {missing} are not registered (env/reward_terms.py: register_reward_term, or "
+            f"@reward_term on a Warp function; registered: {', '.join(REWARD_TERMS)})"
         )
-    return _fused_kernel(tuple(MEASURES[n] for n in names))
+    return _fused_kernel(tuple(resolve(REWARD_TERMS[n].measure) for n in names))
 
 
 @functools.cache

@@ -41,7 +41,6 @@ CLIP_NAMES = (
 )  # fmt: skip
 URDF_SCALE = 0.25
 RETARGET_VERSION = 1  # part of the cache key, with the source of the modules below
-_CODE_FILES = ("deepmimic.py", "clip.py", "fk.py", "rotations.py")
 
 # Row layout after the duration: (joint, width) in order.
 ROW_LAYOUT = (
@@ -326,11 +325,8 @@ def retarget(path: Path, skel: SourceSkeleton | None = None, iterations: int = 4
 
 # ---------------------------------------------------------------------------- cache
 def _fingerprint(names: tuple[str, ...]) -> str:
-    h = hashlib.sha256(f"retarget-v{RETARGET_VERSION}".encode())
-    for name in _CODE_FILES:  # any change to the retargeting code invalidates the cache
-        h.update((Path(__file__).parent / name).read_bytes())
-    h.update((DATA_DIR / "humanoid.urdf").read_bytes())
-    h.update(json.dumps(sk.OFFSETS, sort_keys=True).encode())
+    """The embedded library's cache key: the retargeting's (``fingerprint``) and the clips' files."""
+    h = hashlib.sha256(fingerprint().encode())
     for name in names:
         h.update((DATA_DIR / f"humanoid3d_{name}.txt").read_bytes())
     return h.hexdigest()[:16]

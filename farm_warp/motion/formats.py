@@ -26,13 +26,29 @@ class MotionFormat:
     accepts: str | Callable[[Path], bool] | None = None  # of the files with these suffixes, which are its own
 
     def read(self, path: Path) -> Clip:
-        return resolve(self.reader)(path)
+        """The reader's clip; any error of the reader on this file is a MotionFileError naming it
+        (a folder import then skips the file and says why, rather than stopping)."""
+        return read_with(self.reader, path)
 
     def takes(self, path: Path) -> bool:
         return path.suffix.lower() in self.suffixes and (self.accepts is None or resolve(self.accepts)(path))
 
 
 FORMATS: dict[str, MotionFormat] = {}
+
+
+def read_with(reader: str | Callable[[Path], Clip], path: Path) -> Clip:
+    """``reader``'s clip of ``path``. Any error of the reader on this file is a MotionFileError
+    naming it (a folder import then skips the file and says why, rather than stopping)."""
+    from farm_warp.motion.clip import MotionFileError
+
+    function = resolve(reader)
+    try:
+        return function(path)
+    except MotionFileError:
+        raise
+    except Exception as e:  # a user's reader may raise anything on a file it cannot read
+        raise MotionFileError(path, f"cannot be read ({type(e).__name__}: {e})") from e
 
 
 def register_motion_format(
@@ -43,6 +59,13 @@ def register_motion_format(
     accepts: str | Callable[[Path], bool] | None = None,
 ) -> None:
     FORMATS[name] = MotionFormat(name, tuple(s.lower() for s in suffixes), reader, help, accepts)
+
+
+def unregister_motion_format(name: str) -> None:
+    """Remove a format (a test's own registration, say); unknown names are an error."""
+    if name not in FORMATS:
+        raise KeyError(f"no motion format {name!r} is registered")
+    del FORMATS[name]
 
 
 def format_of(path: Path) -> MotionFormat | None:

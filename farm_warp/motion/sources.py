@@ -1,8 +1,8 @@
 """Where motions come from: ``--motions`` arguments resolved to one MotionLibrary.
 
 A spec is a motion library file (``.npz`` written by ``farm_warp.data import``), a motion
-file or a folder of them (imported on the fly) in any registered format (formats.py: AMASS
-``.npz``, BVH ``.bvh``, DeepMimic ``.txt``), mixed as they come; or ``embedded`` (the
+file or a folder of them (imported on the fly) in any registered format (formats.py, which
+``--help`` lists), mixed as they come; or ``embedded`` (the
 retargeted DeepMimic clips, also the default when no spec is given). Each spec becomes one
 dataset, named after the file or folder, for per-dataset evaluation. Retargeted clips are
 cached per file (clip_cache.py), so a second load is fast.
@@ -18,9 +18,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from farm_warp.motion.clip import Clip, MotionFileError
-from farm_warp.motion.formats import FORMATS, format_of, formats_help, suffixes
+from farm_warp.motion.formats import FORMATS, format_of, formats_help, read_with, suffixes
 from farm_warp.motion.library import MotionLibrary
-from farm_warp.registry import resolve
 from farm_warp.threads import cpu_threads, one_torch_thread
 from farm_warp.utils.progress import progress_bar
 
@@ -106,7 +105,7 @@ def _read_one(reader: str | None, path: Path) -> tuple[Clip | None, str | None]:
     """One file as (clip, None) or (None, why it was skipped); in a reading process or here."""
     try:
         with one_torch_thread():
-            return (resolve(reader)(path) if reader else load_motion_file(path)), None
+            return (read_with(reader, path) if reader else load_motion_file(path)), None
     except MotionFileError as e:
         return None, e.problem
 

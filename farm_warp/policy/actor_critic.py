@@ -49,7 +49,7 @@ class ActorCritic(nn.Module):
         """``normalize`` of observations laid side by side in ``OBS_KEYS`` order, (B, D): each
         column by its own key's statistics (the targets' repeated for each of the K frames), the
         same numbers as ``normalize`` key by key, into one new (B, D) tensor."""
-        pieces = {"mean": [], "var": [], "eps": [], "clip": []}
+        pieces: dict[str, list[torch.Tensor]] = {"mean": [], "var": [], "eps": [], "clip": []}
         for k in OBS_KEYS:
             norm, repeat = self.obs_norm[k], math.prod(self.obs_shapes[k]) // self.obs_norm[k].mean.numel()
             pieces["mean"].append(norm.mean.flatten().repeat(repeat))

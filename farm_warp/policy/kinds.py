@@ -28,6 +28,9 @@ class Actor(nn.Module):
     outputs: ClassVar[tuple[str, ...]] = ("actions",)
     # The statistics auxiliary_loss returns, logged by PPO (names with "loss" go under loss/).
     aux_stats: ClassVar[tuple[str, ...]] = ()
+    # The env info (TrackingEnv.info key, one value per env) that the rollout records each step as
+    # the rows' labels for auxiliary_loss; None: none recorded (the labels are zeros).
+    label_source: ClassVar[str | None] = None
     # The kind a fine-tuning run (--stage farm) starts from; None: this kind is not fine-tuned from a base.
     base_kind: ClassVar[str | None] = None
     # Per-row routing choices the actor reports (route()), counted in rollouts and evaluations and
@@ -51,10 +54,11 @@ class Actor(nn.Module):
         ppo.compile cannot compile); None when every call of a batch size has the same shapes."""
         return None
 
-    def auxiliary_loss(self, aux: dict, ref_body_speed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def auxiliary_loss(self, aux: dict, labels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """A loss PPO adds to the actor's (already weighted), and its statistics (``aux_stats``),
-        from this minibatch's ``aux`` and the references' mean body speeds; none by default."""
-        zero = torch.zeros((), device=ref_body_speed.device)
+        from this minibatch's ``aux`` and its rows' ``labels`` (the env info ``label_source``
+        names, recorded during the rollout; zeros without one); none by default."""
+        zero = torch.zeros((), device=labels.device)
         return zero, zero.new_zeros(len(self.aux_stats))
 
     def route(self, aux: dict) -> torch.Tensor:

@@ -93,6 +93,7 @@ class ResidualMoETracker(Actor):
     outputs = ("actions", "active_experts")
     aux_stats = ("router_loss", "router_accuracy")
     base_kind = "tracker"
+    label_source = "ref_body_speed"  # the router learns speed tertiles of the reference's mean body speed
     route_name = "moe/experts"  # logged as moe/experts_<k>: the share of rows with k active experts
 
     def __init__(self, cfg: PolicyConfig, obs_shapes: ObsShapes, action_dim: int):
@@ -168,13 +169,13 @@ class ResidualMoETracker(Actor):
         mean, aux = self.base.decode(z + delta)
         return mean, {**aux, "router_logits": logits, "active_experts": active.sum(-1)}
 
-    def auxiliary_loss(self, aux: dict, ref_body_speed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def auxiliary_loss(self, aux: dict, labels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The speed-aware router's cross-entropy against the minibatch's speed tertiles, weighted
         by lambda_speed (0 for variants without SAR, whose router learns from the actor loss alone)."""
         logits = aux["router_logits"]
-        labels = speed_labels(ref_body_speed, logits.shape[-1])
-        loss = router_loss(logits, labels)
-        accuracy = (logits.argmax(-1) == labels).float().mean()
+        classes = speed_labels(labels, logits.shape[-1])  # labels: the references' mean body speeds
+        loss = router_loss(logits, classes)
+        accuracy = (logits.argmax(-1) == classes).float().mean()
         return self.lambda_speed * loss, torch.stack([loss, accuracy]).detach()
 
     def route(self, aux: dict) -> torch.Tensor:

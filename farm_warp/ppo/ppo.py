@@ -114,7 +114,7 @@ class PPO:
             "frozen": self.frozen_features(split_obs(obs_flat, storage.obs_shapes)),
             "actions": storage.flat("actions"),
             "old_logp": storage.flat("log_probs"),
-            "speed": storage.flat("ref_body_speed"),
+            "labels": storage.flat("labels"),
             "adv": self._normalized_advantages(advantages).flatten(),
             "ret_n": self.policy.value_norm(returns).flatten(),
             "old_v_n": self.policy.value_norm(storage.values).flatten(),
@@ -156,7 +156,7 @@ class PPO:
     @staticmethod
     def minibatch(batch: dict, idx: torch.Tensor) -> tuple:
         """The samples ``idx`` of ``batch`` (from ``prepare``), as ``minibatch_loss``'s arguments."""
-        keys = ("obs_flat", "actions", "adv", "old_logp", "old_v_n", "ret_n", "speed")
+        keys = ("obs_flat", "actions", "adv", "old_logp", "old_v_n", "ret_n", "labels")
         frozen = {k: v[idx] for k, v in batch["frozen"].items()} or None
         return (frozen, *(batch[k][idx] for k in keys))
 
@@ -169,7 +169,7 @@ class PPO:
         old_logp: torch.Tensor,
         old_v_n: torch.Tensor,
         ret_n: torch.Tensor,
-        speed: torch.Tensor,
+        labels: torch.Tensor,
     ):
         """The loss of one minibatch (actor + the actor's auxiliary loss + critic) and its
         ``stat_names``, from the normalised observations side by side (and the actor's frozen
@@ -182,7 +182,7 @@ class PPO:
             value = policy.value_flat(obs_flat).to(adv.dtype)
         logp = policy.distribution(mean.to(adv.dtype)).log_prob(actions).sum(-1)
         actor_loss, clip_frac = losses.surrogate_loss(logp, old_logp, adv, cfg.clip)
-        aux_loss, aux_stats = policy.actor.auxiliary_loss(aux, speed)
+        aux_loss, aux_stats = policy.actor.auxiliary_loss(aux, labels)
         if cfg.bounds_loss_coef > 0:
             actor_loss = actor_loss + cfg.bounds_loss_coef * losses.bounds_loss(aux["pre_tanh"])
         c_loss = losses.value_loss(value, old_v_n, ret_n, cfg.value_clip)

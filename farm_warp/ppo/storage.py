@@ -33,15 +33,17 @@ class RolloutStorage:
         self.rewards = z()
         self.dones = z()  # episode ended after this step (terminated or truncated)
         self.truncated = z()
-        self.ref_body_speed = z()  # the reference's mean body speed (m/s), the router's label input
+        self.labels = z()  # the actor's auxiliary labels (Actor.label_source), zero where it has none
         self.horizon = t
         self.step = 0
 
-    def add_observation(self, obs: dict[str, torch.Tensor], ref_body_speed: torch.Tensor) -> None:
-        """Record the observation an action is about to be taken from (before the env overwrites it)."""
+    def add_observation(self, obs: dict[str, torch.Tensor], labels: torch.Tensor | None = None) -> None:
+        """Record the observation an action is about to be taken from (before the env overwrites
+        it), and the actor's auxiliary labels of this step, if it takes any."""
         for k, v in obs.items():
             self.obs[k][self.step].copy_(v)
-        self.ref_body_speed[self.step].copy_(ref_body_speed)
+        if labels is not None:
+            self.labels[self.step].copy_(labels)
 
     def add_transition(self, actions, log_probs, values, rewards, terminated, truncated) -> None:
         t = self.step

@@ -45,9 +45,23 @@ def resumed(start: Start | None) -> dict | None:
 
 def checkpoint_config(ckpt: dict) -> TrainConfig:
     try:
-        return from_dict(TrainConfig, upgrade_config(ckpt["config"]), where="checkpoint config")
+        config = upgrade_config(ckpt["config"])
+        return from_dict(TrainConfig, config, where="checkpoint config")
     except (TypeError, ValueError) as e:
         raise CheckpointError(ckpt.get("path", "checkpoint"), f"config does not match this farm_warp ({e})") from None
+
+
+def reward_note(cfg: TrainConfig, where: str) -> str | None:
+    """One header line when a checkpoint's reward table lacks terms registered since (they load
+    at weight 0, the reward it was trained with), else None."""
+    missing = cfg.env.reward.missing
+    if not missing:
+        return None
+    names = ", ".join(missing)
+    return (
+        f"reward: {where} was trained without {names}: at weight 0, as it was trained "
+        f"(--set env.reward.{missing[0]}.weight=W turns it on)"
+    )
 
 
 def upgrade_config(config: dict) -> dict:

@@ -78,6 +78,11 @@ class TrainConfig:
     evaluation: EvalConfig = field(default_factory=EvalConfig)
 
     @property
+    def fine_tunes_a_base(self) -> bool:
+        """The FARM stage: it starts from a base policy and keeps the base's observation statistics."""
+        return self.stage == "farm"
+
+    @property
     def evaluation_speed(self) -> float:
         """FARM trains on v ~ U[1, 1.5] and is judged at the mining speed 1.25; the base at 1.0."""
         if self.evaluation.speed is not None:

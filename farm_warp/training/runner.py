@@ -74,7 +74,7 @@ class Trainer:
         self.policy = ActorCritic(cfg.policy, self.env.observation_shapes, sk.NUM_DOFS).to(self.device)
         self.base_checkpoint_path: str | None = None
         self.base_fingerprint: str | None = None  # the base's weights (FARM): evaluate checks the pair
-        if cfg.stage == "farm" and resume is None:
+        if cfg.fine_tunes_a_base and resume is None:
             if start is None or start.mode != "fine_tune":
                 raise ValueError("a FARM run starts from a base policy: Start.fine_tune(base checkpoint)")
             self._load_base(start.checkpoint)
@@ -201,7 +201,7 @@ class Trainer:
         self._sync()
         t1 = time.perf_counter()
         update = self.ppo.update(self.storage, self.bootstrap_values())
-        if self.cfg.stage == "base":  # the fine-tuning stages keep the base's observation statistics
+        if not self.cfg.fine_tunes_a_base:  # a fine-tuned policy keeps its base's observation statistics
             self.policy.update_normalizers(self.storage.obs, self.dist)
         if self.average is not None:
             self.average.update(self.policy)
@@ -306,11 +306,12 @@ class Trainer:
     def rollout(self) -> dict[str, float]:
         env, policy, storage, stats = self.env, self.policy, self.storage, self.stats
         routes = policy.actor.routes > 0
+        labels = policy.actor.label_source  # the env info the actor's auxiliary loss learns from, if any
         stats.begin()
         env.nonfinite_action_steps.zero_()
         obs = self.obs
         for _ in range(self.cfg.ppo.horizon):
-            storage.add_observation(obs, env.info["ref_body_speed"])
+            storage.add_observation(obs, env.info[labels] if labels else None)
             with self.ppo.autocast():
                 actions, log_prob, value, aux = policy.act(obs, generator=self.generator)
             raw_value = policy.value_norm.denormalize(value)

@@ -7,6 +7,8 @@ import argparse
 import math
 import re
 import sys
+from collections.abc import Callable
+from typing import Any
 
 from farm_warp.utils.names import closest, did_you_mean, near_paths
 
@@ -79,6 +81,32 @@ def physics_flag_options(default: str) -> dict:
 
 def add_physics_flag(p: argparse.ArgumentParser, default: str) -> None:
     p.add_argument("--physics", **physics_flag_options(default))
+
+
+def command_main(
+    argv: list[str] | None,
+    parse: Callable[[list[str] | None], Any],
+    early: Callable[[Any], dict],
+    body: Callable[[Any], int],
+    errors: tuple[type[BaseException], ...] = (ValueError,),
+) -> int:
+    """Every command's main: the user's plugins, then ``parse(argv)``, the early checks of
+    ``early(args)`` (``refused_early``'s arguments), Warp's start-up quieted, and ``body(args)``.
+    A bad input (``errors``: ValueError, which MotionFileError and CheckpointError are) is one
+    line, ``error: ...``, and exit code 2."""
+    if plugins_refused():
+        return 2
+    args = parse(argv)
+    if refused_early(**early(args)):
+        return 2
+    from farm_warp import quiet_warp
+
+    quiet_warp()
+    try:
+        return body(args)
+    except errors as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
 
 
 def plugins_refused() -> bool:

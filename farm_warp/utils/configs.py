@@ -1,4 +1,9 @@
-"""Dataclass configs to plain dicts (for checkpoints and JSON) and back, strictly."""
+"""Dataclass configs to plain dicts (for checkpoints and JSON) and back, strictly.
+
+A config class that is not a dataclass (the reward table, whose entries come from a registry)
+takes part through three methods: ``to_config_dict()``, the classmethod
+``from_config_dict(data, where)`` and ``config_children()`` (name -> (value, type)), which
+``--set`` walks like a dataclass's fields."""
 
 from __future__ import annotations
 
@@ -14,6 +19,8 @@ T = TypeVar("T", bound="DataclassInstance")
 
 
 def to_dict(obj: Any) -> Any:
+    if hasattr(obj, "to_config_dict"):
+        return obj.to_config_dict()
     if dataclasses.is_dataclass(obj):
         return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
     if isinstance(obj, (list, tuple)):
@@ -36,6 +43,8 @@ def from_dict(cls: type[T], data: dict, where: str = "config") -> T:
 
 def _convert(tp, value, where: str):
     origin = typing.get_origin(tp)
+    if isinstance(tp, type) and hasattr(tp, "from_config_dict"):
+        return tp.from_config_dict(value, where)
     if isinstance(tp, type) and dataclasses.is_dataclass(tp):  # a hint is a class, never an instance
         return from_dict(tp, value, where)
     if origin in (typing.Union, types.UnionType):
@@ -61,23 +70,39 @@ def apply_overrides(cfg: Any, overrides: list[str], flag: str = "--set") -> None
         if not sep or not key:
             raise ValueError(f"{flag} {item!r}: expected KEY=VALUE, e.g. {flag} ppo.actor_lr=3e-4")
         obj, parts = cfg, key.split(".")
+        hint: Any = None
         for i, name in enumerate(parts):
-            if not dataclasses.is_dataclass(obj):
+            children = _children(obj)
+            if children is None:
                 raise ValueError(f"{flag} {key}: {'.'.join(parts[:i])} is a value, not a section")
-            fields = {f.name for f in dataclasses.fields(obj)}
-            if name not in fields:
+            if name not in children:
                 where = ".".join(parts[:i]) or "the config"
-                raise ValueError(f"{flag} {key}: {where} has no setting {name!r} (it has: {', '.join(sorted(fields))})")
+                listed = ", ".join(sorted(children))
+                raise ValueError(f"{flag} {key}: {where} has no setting {name!r} (it has: {listed})")
+            value, hint = children[name]
             if i < len(parts) - 1:
-                obj = getattr(obj, name)
-        hint = typing.get_type_hints(type(obj))[parts[-1]]
-        if dataclasses.is_dataclass(hint):
+                obj = value
+        if _is_section(hint):
             raise ValueError(f"{flag} {key}: is a section; set one of its fields")
         try:
             value = _parse(hint, raw.strip())
         except ValueError as e:
             raise ValueError(f"{flag} {key}={raw}: {e}") from None
         setattr(obj, parts[-1], value)
+
+
+def _children(obj: Any) -> dict[str, tuple[Any, Any]] | None:
+    """A section's settings, name -> (value, type); None for a plain value."""
+    if hasattr(obj, "config_children"):
+        return obj.config_children()
+    if dataclasses.is_dataclass(obj):
+        hints = typing.get_type_hints(type(obj))
+        return {f.name: (getattr(obj, f.name), hints[f.name]) for f in dataclasses.fields(obj)}
+    return None
+
+
+def _is_section(tp: Any) -> bool:
+    return isinstance(tp, type) and (dataclasses.is_dataclass(tp) or hasattr(tp, "config_children"))
 
 
 def _parse(tp, raw: str):

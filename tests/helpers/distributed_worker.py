@@ -79,7 +79,7 @@ def half(storage, last_values, rank: int, world: int):
     from farm_warp.ppo import RolloutStorage
 
     part = RolloutStorage(storage.horizon, n, SHAPES, 69, torch.device("cpu"))
-    for name in ("actions", "log_probs", "values", "rewards", "dones", "truncated", "ref_body_speed"):
+    for name in ("actions", "log_probs", "values", "rewards", "dones", "truncated", "labels"):
         getattr(part, name).copy_(getattr(storage, name)[:, cols])
     for k in part.obs:
         part.obs[k].copy_(storage.obs[k][:, cols])
