@@ -42,19 +42,19 @@ def torch_obs_reward(env: TrackingEnv):
         s = ref.self_obs(pos, quat, lin, ang)
         g = ref.target_obs(pos, quat, t["pos"], t["quat"], t["time"], now["time"][:, 0], env.info["speed"])
         h = ref.terrain_obs(pos, quat, cfg.terrain.obs_points, cfg.terrain.obs_spacing)
-        r = ref.reward(
-            pos,
-            quat,
-            lin,
-            ang,
-            now["pos"][:, 0],
-            now["quat"][:, 0],
-            now["lin_vel"][:, 0],
-            now["ang_vel"][:, 0],
-            a.power,
-            step,
-            cfg.reward,
-        )
+        state = {  # what the built-in terms' torch measures read (torch_reference.torch_state)
+            "body_pos": pos,
+            "body_quat": quat,
+            "body_lin_vel": lin,
+            "body_ang_vel": ang,
+            "ref_pos": now["pos"][:, 0],
+            "ref_quat": now["quat"][:, 0],
+            "ref_lin_vel": now["lin_vel"][:, 0],
+            "ref_ang_vel": now["ang_vel"][:, 0],
+            "power": a.power,
+            "episode_step": step,
+        }
+        r = ref.reward(state, cfg.reward)
         return s, g, h, r[0]
 
     return compute, (a.body_pos, a.body_quat, a.body_lin_vel, a.body_ang_vel)

@@ -86,11 +86,7 @@ def env_reference(device, lib):
         "terrain": (env.obs["terrain"] - ref.terrain_obs(pos, quat, 16, 0.1)).abs().max(),
     }
     reward, _, _, info = env.measure()
-    now = {k: v[:, 0] for k, v in env.now.torch.items() if k != "time"}
-    step = env.info["step"]
-    r = ref.reward(
-        pos, quat, lin, ang, now["pos"], now["quat"], now["lin_vel"], now["ang_vel"], a.power, step, env.config.reward
-    )
+    r = ref.reward(ref.torch_state(env), env.config.reward, info["reward_terms"])
     errors["reward"] = (reward - r[0]).abs().max()
     errors = {k: float(v) for k, v in errors.items()}
     return {"ok": all(v < 1e-3 for v in errors.values()), "max_abs_error": errors}
