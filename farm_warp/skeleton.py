@@ -81,6 +81,16 @@ SMPL_TO_OURS: tuple[int, ...] = tuple(BODY_NAMES.index(n) for n in SMPL_NAMES)
 OURS_TO_SMPL: tuple[int, ...] = tuple(SMPL_NAMES.index(n) for n in BODY_NAMES)
 OFFSET_ARRAY = np.array([OFFSETS[n] for n in BODY_NAMES], dtype=np.float64)  # (24, 3)
 
+
+def leg_length(sides: str = "LR") -> float:
+    """Thigh + shin of our humanoid, the mean over ``sides`` ("LR": both legs): the length a
+    retargeter scales a source's legs to. Both legs is the right measure: the SMPL shape's right
+    thigh is 8 mm longer than its left, and a scale from one side carries that 0.5% into every
+    clip (docs/results.md, "Leg length")."""
+    legs = [np.linalg.norm(OFFSETS[f"{s}_Knee"]) + np.linalg.norm(OFFSETS[f"{s}_Ankle"]) for s in sides]
+    return float(np.mean(legs))
+
+
 # ---------------------------------------------------------------------------- geometry
 DENSITY = 1000.0
 DENSITY_THIGH_TORSO = 2040.8

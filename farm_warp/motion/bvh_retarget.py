@@ -164,12 +164,6 @@ def _quats(m: np.ndarray) -> np.ndarray:
     return rot.from_matrix(torch.as_tensor(m)).numpy()
 
 
-def leg_length_ours() -> float:
-    """Thigh + shin, mean of both legs (as leg_length measures the source)."""
-    o = sk.OFFSETS
-    return float(np.mean([np.linalg.norm(o[f"{s}_Knee"]) + np.linalg.norm(o[f"{s}_Ankle"]) for s in "LR"]))
-
-
 def leg_length(src: SourceMotion) -> float:
     """Thigh + shin, from the joint positions (some rigs animate bone lengths), mean of both legs."""
     out = []
@@ -534,7 +528,7 @@ def _retarget(motion: BvhMotion, name: str | None, fit: FitWeights, rigs: tuple[
     src = source_motion(motion, smap, index)
     if src.num_frames < 2:
         raise MotionFileError(motion.path, f"a clip needs at least 2 frames at {FPS:g} fps, got {src.num_frames}")
-    scale = leg_length_ours() / leg_length(src)
+    scale = sk.leg_length() / leg_length(src)
     if not np.isfinite(scale) or scale <= 0:
         raise MotionFileError(motion.path, "degenerate legs: the thigh or shin has zero length")
     scaled = src.pos * scale
@@ -627,7 +621,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         rig = smap.rig
         src = source_motion(motion, smap, index)
-        scale = leg_length_ours() / leg_length(src)
+        scale = sk.leg_length() / leg_length(src)
         clips.append((src, source_contacts(src.pos * scale)))
     c = calibrate_rest(clips)
     angles = np.degrees(rot.to_euler_xyz(torch.as_tensor(c)).numpy())

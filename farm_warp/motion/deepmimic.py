@@ -208,13 +208,11 @@ def _to_ours(pos: dict, quat: dict, scale: float) -> tuple[dict, dict]:
     return p, q
 
 
-def leg_length_ours() -> float:
-    o = sk.OFFSETS
-    return float(np.linalg.norm(o["L_Knee"]) + np.linalg.norm(o["L_Ankle"]))
-
-
 def leg_length_source(skel: SourceSkeleton) -> float:
-    return float(np.linalg.norm(skel.offsets["left_knee"]) + np.linalg.norm(skel.offsets["left_ankle"]))
+    """Thigh + shin of the DeepMimic humanoid, the mean of both legs (they are equal)."""
+    o = skel.offsets
+    legs = [np.linalg.norm(o[f"{s}_knee"]) + np.linalg.norm(o[f"{s}_ankle"]) for s in ("left", "right")]
+    return float(np.mean(legs))
 
 
 def _initial_pose(quat: dict) -> torch.Tensor:
@@ -266,7 +264,9 @@ def retarget(path: Path, skel: SourceSkeleton | None = None, iterations: int = 4
     _, lin, quats = resample(times, FPS, {k: tracks[k] for k in lin_keys}, {k: tracks[k] for k in quat_keys})
     tracks = {**lin, **quats}
     src_pos, src_quat = source_fk(tracks, skel)
-    scale = leg_length_ours() / leg_length_source(skel)
+    # Our left leg alone, as the embedded clips were retargeted (and every result on them measured);
+    # both legs, the right measure (skeleton.leg_length), moves them by 0.5% (docs/results.md).
+    scale = sk.leg_length("L") / leg_length_source(skel)
     contacts = _source_contacts(src_pos, src_quat, skel, scale)
     pos, quat = _to_ours(src_pos, src_quat, scale)
     n = len(pos["root"])
