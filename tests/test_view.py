@@ -74,6 +74,34 @@ def test_the_frames_are_evaluates_numbers(embedded_library):
     assert faster.frames < again.frames  # the clip played 1.5x faster takes fewer frames
 
 
+def test_the_clip_list_and_the_speed_replay_the_clip(embedded_library):
+    """The page's controls, set as a browser sets them: another clip, another speed, a frame."""
+    import viser
+
+    from farm_warp.viewer.app import ClipEntry, ViewerApp
+
+    motions = embedded_library.select(["walk", "run"])
+    server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
+    entries = [ClipEntry("walk", {"a": (True, 66.0)}), ClipEntry("run")]
+    app = ViewerApp([_player("a", motions)], entries, "walk", 1.0, server)
+    try:
+        app.playing.value = False
+        assert app.clip.value == "walk (a ok 66 mm)" and app.frames[0].clip == "walk"
+        app.clip.value = "run"
+        _wait(lambda: app.frames[0].clip == "run", 60, "choosing a clip did not play it")
+        run_frames = app.frames[0].frames
+        assert app.frame.max == run_frames - 1
+        app.speed.value = 1.5
+        _wait(lambda: app.frames[0].speed == 1.5, 60, "a new speed did not replay the clip")
+        assert app.frames[0].frames < run_frames
+        app.frame.value = 5
+        _wait(lambda: "frame 5/" in app.status.content, 10, "the frame slider did not pose frame 5")
+        pelvis = np.array(app.sims[0].bodies[0].position)
+        np.testing.assert_allclose(pelvis, app.frames[0].sim_pos[5, 0], atol=1e-6)
+    finally:
+        app.stop()
+
+
 def test_an_evaluation_folder_lists_its_clips_worst_first(tmp_path):
     rows = [
         {"clip": "a", "steps": "100", "survived_steps": "100", "success": "1", "mpjpe_g_mm": "40.0"},

@@ -22,7 +22,8 @@ SPEEDS = (1.0, 1.5)  # the frame-accelerated playback speeds, as FARM trains
 
 @dataclass
 class ClipEntry:
-    """One clip of the list, with each checkpoint's success and MPJPE_g (mm) where known."""
+    """One clip of the list, with each checkpoint's success and MPJPE_g (mm) from an evaluation
+    (--from-eval); the clip on show has its own play's numbers in the status lines."""
 
     name: str
     scores: dict[str, tuple[bool, float | None]] = field(default_factory=dict)
@@ -102,6 +103,7 @@ class ViewerApp:
         self._loop.start()
 
     def _clip_name(self) -> str:
+        """The clip the list shows (its options hold the evaluation's scores, fixed for the session)."""
         return next(name for name, e in self.entries.items() if e.option() == self.clip.value)
 
     # ---------------------------------------------------------------- data
@@ -115,9 +117,6 @@ class ViewerApp:
     def _refresh(self, clip: str) -> None:
         """The controls and plots for the plays in ``self.frames``, and their first frame shown."""
         with self.lock:
-            entry = self.entries[clip]
-            for f in self.frames:
-                entry.scores[f.label] = (f.result.success, f.result.mpjpe_g if f.result.success else None)
             last = min(f.frames for f in self.frames) - 1
             self.frame.max = max(last, 1)
             self.frame.value = 0
@@ -181,7 +180,7 @@ class ViewerApp:
     @staticmethod
     def _line(f: ClipFrames, j: int) -> str:
         now = f"{1000 * f.mpjpe_g[j - 1]:.0f} mm" if j > 0 else "start"
-        verdict = "success"
+        verdict = f"success, MPJPE_g {f.result.mpjpe_g:.0f} mm"
         if f.fail_frame is not None:
             verdict = f"failed at frame {f.fail_frame} ({f.fail_frame / 30:.2f} s)"
         fell = f"; pelvis down at frame {f.fall_frame}" if f.fall_frame is not None else ""
@@ -193,9 +192,7 @@ class ViewerApp:
             time.sleep(1.0 / 30.0)
             if self.playing.value and self.frames:
                 k = int(self.frame.value) + 1
-                k = 0 if k > self.frame.max else k
-                self.frame.value = k
-                self.show(k)
+                self.frame.value = 0 if k > self.frame.max else k  # its on_update shows the frame
 
     def stop(self) -> None:
         self._stop.set()
