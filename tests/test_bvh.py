@@ -452,7 +452,7 @@ def test_the_shipped_rest_corrections_are_what_calibration_measures(cmu_bvh_dir)
         motion = read_bvh(cmu_bvh_dir / name)
         smap, index = bvh_rigs.detect_rig(motion)
         src = br.source_motion(motion, smap, index)
-        clips.append((src, br.source_contacts(src.pos * br.leg_length_ours() / br.leg_length(src))))
+        clips.append((src, br.source_contacts(src.pos * sk.leg_length() / br.leg_length(src))))
     measured = torch.as_tensor(br.calibrate_rest(clips))
     for body, angles in bvh_rigs.CC_BASE.rest.items():
         shipped = rot.from_euler_xyz(torch.tensor(np.radians(angles)))

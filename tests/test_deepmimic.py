@@ -16,7 +16,7 @@ def _source_contacts(name: str) -> np.ndarray:
     lin_keys = [k for k, w in dm.ROW_LAYOUT if w != 4]
     _, lin, quats = resample(times, FPS, {k: tracks[k] for k in lin_keys}, {k: tracks[k] for k in quat_keys})
     pos, quat = dm.source_fk({**lin, **quats}, skel)
-    return dm._source_contacts(pos, quat, skel, dm.leg_length_ours() / dm.leg_length_source(skel)).numpy()
+    return dm._source_contacts(pos, quat, skel, sk.leg_length("L") / dm.leg_length_source(skel)).numpy()
 
 
 def test_all_fifteen_clips_with_the_source_timing(embedded_library):
