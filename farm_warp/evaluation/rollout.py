@@ -250,12 +250,12 @@ class SlotSums:
 
 
 class ClipTrace:
-    """The per-frame series of one recorded clip (in env slot ``i``): MPJPE_g, the actor's route,
-    and the simulated and reference body poses."""
+    """The per-frame series of one recorded clip (in env slot ``i``): MPJPE_g and MPJPE_l, the
+    actor's route, and the simulated and reference body poses."""
 
     def __init__(self, env: TrackingEnv, i: int):
         self.i = i
-        names = ("mpjpe_g", "route", "sim_pos", "ref_pos", "sim_quat", "ref_quat")
+        names = ("mpjpe_g", "mpjpe_l", "route", "sim_pos", "ref_pos", "sim_quat", "ref_quat")
         self.series: dict[str, list] = {k: [] for k in names}
         self._poses(env)
 
@@ -268,6 +268,7 @@ class ClipTrace:
 
     def add(self, env: TrackingEnv, route: torch.Tensor | None) -> None:
         self.series["mpjpe_g"].append(float(env.info["mpjpe_g"][self.i]))
+        self.series["mpjpe_l"].append(float(env.info["mpjpe_l"][self.i]))
         self.series["route"].append(int(route[self.i]) if route is not None else 0)
         self._poses(env)
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from farm_warp.evaluation.rollout import FAIL_MPJPE
 from farm_warp.viewer.frames import ClipFrames, ClipPlayer
-from farm_warp.viewer.geometry import humanoid_geoms
+from farm_warp.viewer.geometry import GeomMesh, humanoid_geoms
 
 COLOURS = ((70, 130, 220), (220, 120, 50))  # the first checkpoint, the second
 GHOST = (160, 160, 160)
@@ -41,10 +41,9 @@ class ClipEntry:
 class Humanoid:
     """One humanoid in the scene: a frame per body with its geoms as meshes under it."""
 
-    def __init__(self, server, name: str, colour, opacity: float | None = None):
+    def __init__(self, server, name: str, geoms: list[GeomMesh], colour, opacity: float | None = None):
         self.name = name
         self.bodies = []
-        geoms = humanoid_geoms()
         for b in range(max(g.body for g in geoms) + 1):
             self.bodies.append(server.scene.add_frame(f"/{name}/body{b}", show_axes=False))
         for k, g in enumerate(geoms):
@@ -75,8 +74,9 @@ class ViewerApp:
         server.scene.add_grid("/ground", width=20.0, height=20.0, cell_size=0.5)
         server.initial_camera.position = (2.2, -3.2, 1.6)  # beside the first humanoid's start, at chest height
         server.initial_camera.look_at = (0.0, 0.4 * (len(players) - 1), 0.8)
-        self.sims = [Humanoid(server, f"sim{i}", COLOURS[i]) for i in range(len(players))]
-        self.ghosts = [Humanoid(server, f"ref{i}", GHOST, opacity=0.35) for i in range(len(players))]
+        geoms = humanoid_geoms()  # read from the MJCF once, drawn for every humanoid
+        self.sims = [Humanoid(server, f"sim{i}", geoms, COLOURS[i]) for i in range(len(players))]
+        self.ghosts = [Humanoid(server, f"ref{i}", geoms, GHOST, opacity=0.35) for i in range(len(players))]
         gui = server.gui
         self.clip = gui.add_dropdown("clip", [e.option() for e in entries], initial_value=self.entries[clip].option())
         self.speed = gui.add_slider("speed (x)", SPEEDS[0], SPEEDS[1], 0.05, float(np.clip(speed, *SPEEDS)))

@@ -40,7 +40,7 @@ class ClipFrames:
     ref_pos: np.ndarray
     ref_quat: np.ndarray
     mpjpe_g: np.ndarray  # (T,) m, as the env measures it
-    mpjpe_l: np.ndarray  # (T,) m, root-relative
+    mpjpe_l: np.ndarray  # (T,) m, root-relative, as the env measures it
     route: np.ndarray | None  # (T,) the actor's route (FARM: active experts); None without routes
     ref_speed: np.ndarray  # (T,) m/s, the reference's mean body speed as played
     fail_frame: int | None  # the first pose frame whose MPJPE_g exceeds FAIL_MPJPE (None: success)
@@ -84,8 +84,6 @@ def frames_of(label: str, result: ClipResult, speed: float, dt: float, routes: b
     tr = result.trace
     sim_pos, ref_pos = tr["sim_pos"], tr["ref_pos"]
     mpjpe_g = np.asarray(tr["mpjpe_g"], dtype=np.float64)
-    local = (sim_pos[1:] - sim_pos[1:, :1]) - (ref_pos[1:] - ref_pos[1:, :1])
-    mpjpe_l = np.linalg.norm(local, axis=-1).mean(-1)
     ref_speed = np.linalg.norm(np.diff(ref_pos, axis=0), axis=-1).mean(-1) / dt
     over = np.flatnonzero(mpjpe_g > FAIL_MPJPE)
     down = np.flatnonzero((sim_pos[:, 0, 2] < FALL_PELVIS) & (ref_pos[:, 0, 2] > REF_UPRIGHT))
@@ -99,7 +97,7 @@ def frames_of(label: str, result: ClipResult, speed: float, dt: float, routes: b
         ref_pos=ref_pos,
         ref_quat=tr["ref_quat"],
         mpjpe_g=mpjpe_g,
-        mpjpe_l=mpjpe_l,
+        mpjpe_l=np.asarray(tr["mpjpe_l"], dtype=np.float64),
         route=np.asarray(tr["route"]) if routes else None,
         ref_speed=ref_speed,
         fail_frame=int(over[0]) + 1 if len(over) else None,
