@@ -93,7 +93,7 @@ def measure(trainer: Trainer, device: str, iterations: int) -> dict:
     sync()
     per_iter = (time.perf_counter() - start) / iterations
     peak = torch.cuda.max_memory_allocated() / 2**30 if gpu else None
-    env, policy, cfg = trainer.env, trainer.policy, trainer.cfg
+    env, cfg = trainer.env, trainer.cfg
     horizon, n = cfg.ppo.horizon, cfg.env.num_envs
     actions = torch.zeros(n, 69, device=env.torch_device)
     t_step = timed(lambda: env.step(actions), 10, device)
@@ -101,8 +101,7 @@ def measure(trainer: Trainer, device: str, iterations: int) -> dict:
     t_kernels = timed(env.measure_and_observe, 10, device)
 
     def forward():
-        with trainer.ppo.autocast():
-            policy.act(env.obs, generator=trainer.generator)
+        trainer.ppo.act(env.obs)
 
     t_forward = timed(forward, 10, device)
     t_physics = max(t_step - t_kernels, 0.0)
@@ -230,9 +229,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--compile",
         nargs="*",
-        choices=("eager", "compiled"),
+        choices=("eager", "compiled", "compiled+rollout"),
         default=["eager"],
-        help="the update's minibatch loss eager and/or under torch.compile (PPOConfig.compile)",
+        help="eager; the update's minibatch loss under torch.compile (PPOConfig.compile); or that and "
+        "the rollout's policy forward (PPOConfig.compile_rollout)",
     )
     parser.add_argument(
         "--profile",
@@ -289,14 +289,15 @@ def run_cases(
     base_ckpt = load_checkpoint(tmp / "base")
     del base_trainer
     cases = [("base", None)] + [("farm", execution) for execution in args.moe_execution]
-    for precision, compiled in ((p, c == "compiled") for p in precisions for c in args.compile):
+    for precision, how in ((p, c) for p in precisions for c in args.compile):
+        compiled, rollout_compiled = how != "eager", how == "compiled+rollout"
         for stage, execution in cases:
             if compiled and execution == "gather":
                 continue  # new row counts every minibatch: TrainConfig refuses to compile them
             cfg = make_config(stage, preset, num_envs=envs, bf16=precision == "bf16")
             cfg.evaluation.every = 0  # throughput only
             cfg.env.sim.physics = args.physics or "auto"
-            cfg.ppo.compile = compiled
+            cfg.ppo.compile, cfg.ppo.compile_rollout = compiled, rollout_compiled
             if recipe is not None:
                 cfg.ppo.epochs, cfg.ppo.minibatches = recipe
             if execution is not None:
@@ -305,7 +306,7 @@ def run_cases(
                 cfg,
                 motions,
                 args.device,
-                tmp / f"{stage}_{precision}_{execution}_{compiled}",
+                tmp / f"{stage}_{precision}_{execution}_{how}",
                 start=Start.fine_tune(base_ckpt) if stage == "farm" else None,
                 progress=False,
             )
@@ -320,6 +321,7 @@ def run_cases(
                 "precision": precision,
                 "moe_execution": execution,
                 "compiled": compiled,
+                "compiled_rollout": rollout_compiled,
                 "horizon": cfg.ppo.horizon,
                 "epochs": cfg.ppo.epochs,
                 "minibatches": cfg.ppo.minibatches,

@@ -454,6 +454,8 @@ def run_config(args, device: str, out: Path):
     if args.keep_checkpoints:
         cfg.keep_checkpoints = True
     cfg.validate()
+    if start is not None and start.mode in ("resume", "init"):
+        refuse_nothing_to_train(cfg, start.checkpoint, "--resume" if start.mode == "resume" else "--init-from")
     return cfg, specs, start, out
 
 
@@ -519,6 +521,23 @@ def start_config(args, start, device: str):
             "from a policy with --init-from"
         )
     return cfg
+
+
+def refuse_nothing_to_train(cfg, ckpt: dict, flag: str) -> None:
+    """A start from a checkpoint counts on from its iteration and training minutes: a run whose
+    end is already behind it would train nothing."""
+    at, minutes = int(ckpt.get("iteration", 0)), float(ckpt.get("train_seconds", 0.0)) / 60.0
+    where = f"{flag} {ckpt.get('path', 'checkpoint')}"
+    if cfg.iterations <= at:
+        raise ValueError(
+            f"{where} is at iteration {at}, and the run ends at iteration {cfg.iterations}: nothing to "
+            f"train (the count goes on from the checkpoint; give --iterations above {at})"
+        )
+    if cfg.time_limit_min is not None and minutes >= cfg.time_limit_min:
+        raise ValueError(
+            f"{where} has trained {minutes:.1f} minutes, and the run stops at {cfg.time_limit_min:g}: "
+            f"nothing to train (the minutes count on from the checkpoint; give --time-limit above {minutes:.1f})"
+        )
 
 
 def run_motions(args, specs, start, device: str, progress: bool):

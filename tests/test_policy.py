@@ -327,6 +327,38 @@ def test_compiled_minibatch_loss_matches_eager():
             torch.testing.assert_close(g_c, g_e, rtol=1e-5, atol=1e-5)
 
 
+@pytest.mark.slow
+def test_compiled_rollout_forward_matches_eager():
+    """PPOConfig.compile_rollout compiles the rollout's forward; the noise is still drawn eagerly
+    from the run's generator. For the base and a residual MoE whose experts act, the actions,
+    log-probabilities, values and extras (the MoE's route among them) match eager to 1e-5 in
+    float64, over two calls (the second reuses the compiled graph), and the generator ends in
+    the same state."""
+    _, moe = _pair()
+    with torch.no_grad():  # experts that change the actions, so that their part is compared too
+        for expert in moe.actor.experts:
+            expert.proj.weight.normal_(0.0, 0.05, generator=torch.Generator().manual_seed(1))
+    base = ActorCritic(PRESETS["small"]("base").policy, SHAPES, 69)
+    for policy in (base, moe):
+        twin = copy.deepcopy(policy).double()
+        results = []
+        for compiled in (False, True):
+            generator = torch.Generator().manual_seed(3)
+            ppo = PPO(twin, PPOConfig(compile_rollout=compiled), generator)
+            calls = [ppo.act({k: v.double() for k, v in _obs(32, seed=s).items()}) for s in (0, 1)]
+            results.append((calls, generator.get_state()))
+        (eager, state_e), (compiled, state_c) = results
+        assert torch.equal(state_e, state_c)
+        for (a_e, lp_e, v_e, aux_e), (a_c, lp_c, v_c, aux_c) in zip(eager, compiled, strict=True):
+            for got, want in ((a_c, a_e), (lp_c, lp_e), (v_c, v_e)):
+                torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-5)
+            assert aux_c.keys() == aux_e.keys()
+            for k in aux_e:
+                torch.testing.assert_close(aux_c[k], aux_e[k], rtol=1e-5, atol=1e-5)
+        if policy is moe:
+            assert (eager[0][3]["active_experts"] > 0).any(), "the test needs rows that run experts"
+
+
 def _reference_update(policy, cfg: PPOConfig, storage, last_values, generator) -> dict[str, float]:
     """PPO.update as first written, kept here as the reference of its arithmetic: every
     minibatch normalises its own raw observations and runs the whole actor."""

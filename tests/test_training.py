@@ -155,17 +155,17 @@ def test_nan_actions_stop_training_before_the_update(embedded_library, tmp_path)
     cfg = _tiny(iterations=2)
     cfg.evaluation.every = 0
     trainer = Trainer(cfg, embedded_library.select(["walk"]), "cpu", tmp_path, progress=False)
-    act, calls = trainer.policy.act, []
+    act, calls = trainer.ppo.act, []
 
-    def poisoned_act(obs, generator=None):
-        actions, *rest = act(obs, generator=generator)
+    def poisoned_act(obs):
+        actions, *rest = act(obs)
         calls.append(1)
         if len(calls) == 3:
             actions = actions.clone()
             actions[1, 7] = float("nan")
         return (actions, *rest)
 
-    trainer.policy.act = poisoned_act
+    trainer.ppo.act = poisoned_act  # the rollout's forward
     before = {k: v.clone() for k, v in trainer.policy.state_dict().items()}
     with pytest.raises(FloatingPointError, match=r"NaN or inf actions in 1 env-steps of iteration 1"):
         trainer.train_iteration()
@@ -418,6 +418,9 @@ def test_compiling_the_gathered_moe_is_refused():
     cfg.policy.moe.execution = "gather"
     with pytest.raises(ValueError, match="ppo.compile needs .* use policy.moe.execution=dense"):
         cfg.validate()
+    cfg.ppo.compile, cfg.ppo.compile_rollout = False, True
+    with pytest.raises(ValueError, match=r"ppo.compile_rollout needs .*--set ppo.compile_rollout=false\)"):
+        cfg.validate()
 
 
 def test_in_training_evaluation_speed_follows_the_stage():
@@ -562,6 +565,14 @@ def test_init_from_a_weights_file_starts_a_new_run_where_the_policy_left_off(tmp
     assert "--preset paper would not take effect" in capsys.readouterr().err
     assert train_cli.main(["--resume", str(first), "--seed", "1", "--quiet"]) == 2
     assert "--seed 1 would not take effect" in capsys.readouterr().err
+    # a start whose end is behind it is refused in one line, not run as nothing ("reward nan")
+    w = str(tmp_path / "w.pt")
+    assert train_cli.main(["--init-from", w, "--iterations", "2", *common]) == 2
+    assert "is at iteration 2, and the run ends at iteration 2: nothing to train" in capsys.readouterr().err
+    assert train_cli.main(["--resume", str(first), "--quiet"]) == 2
+    assert "give --iterations above 2" in capsys.readouterr().err
+    assert train_cli.main(["--init-from", w, "--iterations", "9", "--time-limit", "0.0001", *common]) == 2
+    assert "nothing to train (the minutes count on from the checkpoint" in capsys.readouterr().err
 
 
 def test_validation_clips_and_sampled_passes(embedded_library, tmp_path):

@@ -84,17 +84,23 @@ class ActorCritic(nn.Module):
     def distribution(self, mean: torch.Tensor) -> torch.distributions.Normal:
         return torch.distributions.Normal(mean.float(), self.log_std.exp().expand_as(mean), validate_args=False)
 
+    def exploration_noise(self, rows: int, generator: torch.Generator | None = None) -> torch.Tensor:
+        """Standard normal noise for ``rows`` actions, drawn from ``generator``."""
+        return torch.randn((rows, self.log_std.numel()), device=self.log_std.device, generator=generator)
+
     @torch.no_grad()
     def act(self, obs: dict[str, torch.Tensor], deterministic: bool = False, generator: torch.Generator | None = None):
         """Actions, their log-probabilities, normalised values and the actor's extras (``aux``)."""
+        noise = None if deterministic else self.exploration_noise(obs["self"].shape[0], generator)
+        return self.act_with_noise(obs, noise)
+
+    def act_with_noise(self, obs: dict[str, torch.Tensor], noise: torch.Tensor | None):
+        """``act`` with its noise given (None: the means): no random draws, so that it compiles
+        whole (``PPOConfig.compile_rollout``)."""
         norm = self.normalize(obs)
         mean, aux = self.actor_mean(norm)
         mean = mean.float()
-        if deterministic:
-            actions = mean
-        else:
-            noise = torch.randn(mean.shape, device=mean.device, generator=generator)
-            actions = mean + self.log_std.exp() * noise
+        actions = mean if noise is None else mean + self.log_std.exp() * noise
         log_prob = self.distribution(mean).log_prob(actions).sum(-1)
         return actions, log_prob, self.value(norm).float(), aux
 

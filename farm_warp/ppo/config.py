@@ -21,9 +21,20 @@ class PPOConfig:
     bf16: bool = False  # autocast the networks in bf16 on CUDA
     tf32: bool = True  # fp32 matmuls on CUDA tensor cores (TF32); False for strict fp32
     compile: bool = False  # torch.compile each minibatch's forward, loss and backward (eager when False)
+    # torch.compile the rollout's policy forward (normalisers, actor, critic, log-probabilities);
+    # the exploration noise is still drawn eagerly from the run's generator, so the episodes agree
+    compile_rollout: bool = False
 
     def validate(self) -> None:
         if self.horizon < 1 or self.epochs < 1 or self.minibatches < 1:
             raise ValueError("PPOConfig: horizon, epochs and minibatches must be >= 1")
         if not (0 < self.gamma <= 1 and 0 <= self.lam <= 1):
             raise ValueError("PPOConfig: need 0 < gamma <= 1 and 0 <= lam <= 1")
+
+    def check_static_shapes(self, actor_class, policy_cfg) -> None:
+        """Refuse to compile (the update or the rollout's forward) a policy whose shapes change
+        from call to call (``Actor.dynamic_shapes``), naming the setting."""
+        for key in ("compile", "compile_rollout"):
+            problem = actor_class.dynamic_shapes(policy_cfg) if getattr(self, key) else None
+            if problem:
+                raise ValueError(f"ppo.{key} needs a policy with static shapes: {problem} (or --set ppo.{key}=false)")

@@ -18,6 +18,13 @@ from farm_warp.utils.distributed import SINGLE, Dist
 STEP_STATS = ("actor_loss", "critic_loss", "clip_fraction", "approx_kl")  # then the actor's aux_stats
 
 
+def _compiled(fn):
+    """``torch.compile(fn)`` for fixed shapes."""
+    with warnings.catch_warnings():  # torch's own inductor import uses a deprecated decorator
+        warnings.filterwarnings("ignore", message=".*torch.jit.script_method.*", category=DeprecationWarning)
+        return torch.compile(fn, dynamic=False)
+
+
 class PPO:
     def __init__(
         self,
@@ -27,9 +34,7 @@ class PPO:
         dist: Dist = SINGLE,
     ):
         cfg.validate()
-        problem = type(policy.actor).dynamic_shapes(policy.cfg) if cfg.compile else None
-        if problem:
-            raise ValueError(f"ppo.compile needs a policy with static shapes: {problem} (or ppo.compile=false)")
+        cfg.check_static_shapes(type(policy.actor), policy.cfg)
         self.dist = dist  # data-parallel: gradients and batch statistics are averaged over ranks
         self.policy = policy
         self.cfg = cfg
@@ -45,17 +50,23 @@ class PPO:
         self.critic_opt = torch.optim.Adam(self.critic_params, lr=cfg.critic_lr, fused=fused)
         # Forward, loss and (through AOTAutograd) backward as one compiled graph; the minibatch
         # shape is fixed, so it compiles once per update size.
-        self._loss = self.minibatch_loss
-        if cfg.compile:
-            with warnings.catch_warnings():  # torch's own inductor import uses a deprecated decorator
-                warnings.filterwarnings("ignore", message=".*torch.jit.script_method.*", category=DeprecationWarning)
-                self._loss = torch.compile(self.minibatch_loss, dynamic=False)
+        self._loss = _compiled(self.minibatch_loss) if cfg.compile else self.minibatch_loss
+        # The rollout's forward: the env count is fixed, so it compiles once.
+        self._act = _compiled(policy.act_with_noise) if cfg.compile_rollout else policy.act_with_noise
 
     def autocast(self):
         device = self.policy.log_std.device
         if self.cfg.bf16 and device.type == "cuda":
             return torch.autocast("cuda", dtype=torch.bfloat16)
         return contextlib.nullcontext()
+
+    @torch.no_grad()
+    def act(self, obs: dict[str, torch.Tensor]):
+        """The rollout's ``ActorCritic.act``: the noise from the run's generator, the rest in the
+        networks' precision (compiled with ``cfg.compile_rollout``)."""
+        noise = self.policy.exploration_noise(obs["self"].shape[0], self.generator)
+        with self.autocast():
+            return self._act(obs, noise)
 
     def returns(self, storage: RolloutStorage, last_values: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         rewards = losses.bootstrap_truncations(storage.rewards, storage.values, storage.truncated, self.cfg.gamma)

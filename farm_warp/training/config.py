@@ -112,14 +112,10 @@ class TrainConfig:
                 f"the {self.stage} stage with variant {self.policy.moe.variant} trains policy.kind {expected}, "
                 f"not {self.policy.kind} (choose the variant with --variant)"
             )
-        if self.ppo.compile:
+        if self.ppo.compile or self.ppo.compile_rollout:
             from farm_warp.policy.kinds import actor_class  # torch: only where compiling is asked for
 
-            problem = actor_class(self.policy.kind).dynamic_shapes(self.policy)
-            if problem:
-                raise ValueError(
-                    f"ppo.compile needs a policy with static shapes: {problem} (or --set ppo.compile=false)"
-                )
+            self.ppo.check_static_shapes(actor_class(self.policy.kind), self.policy)
 
 
 def set_seed(cfg: TrainConfig, seed: int) -> None:

@@ -312,8 +312,7 @@ class Trainer:
         obs = self.obs
         for _ in range(self.cfg.ppo.horizon):
             storage.add_observation(obs, env.info[labels] if labels else None)
-            with self.ppo.autocast():
-                actions, log_prob, value, aux = policy.act(obs, generator=self.generator)
+            actions, log_prob, value, aux = self.ppo.act(obs)
             raw_value = policy.value_norm.denormalize(value)
             obs, reward, terminated, truncated, info = env.step(actions)
             storage.add_transition(actions, log_prob, raw_value, reward, terminated, truncated)
