@@ -65,6 +65,7 @@ def test_the_frames_are_evaluates_numbers(embedded_library):
             failed += 1
             assert f.fail_frame == e.survived_frames + 1
             assert f.mpjpe_g[f.fail_frame - 1] > FAIL_MPJPE >= f.mpjpe_g[: f.fail_frame - 1].max(initial=0.0)
+        assert (f.fall_frame is not None) == e.fell, clip  # evaluation's own fall, frame by frame
         assert f.route is None  # a base policy reports no routes
         assert (f.ref_speed > 0).all()
     assert failed > 0, "the test needs a clip that fails, for its failure frame"

@@ -202,6 +202,7 @@ class SlotSums:
         self.mpjpe_g, self.mpjpe_l, self.max_g = zeros(), zeros(), zeros()  # m
         self.vel, self.acc, self.vel_frames, self.acc_frames = zeros(), zeros(), zeros(), zeros()
         self.fell = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.down = torch.zeros(n, dtype=torch.bool, device=dev)  # the last frame's fall condition
         self.failing = torch.zeros(n, dtype=torch.bool, device=dev)
         self.survived = torch.zeros(n, dtype=torch.long, device=dev)
         self.routes = torch.zeros(n, max(routes, 1), device=dev)
@@ -230,7 +231,8 @@ class SlotSums:
         self.max_g = torch.maximum(self.max_g, g * live)
         self.failing |= g > FAIL_MPJPE
         self.survived += ((live > 0) & ~self.failing).long()
-        self.fell |= (live > 0) & (sim[:, 0, 2] < FALL_PELVIS) & (ref[:, 0, 2] > REF_UPRIGHT)
+        self.down = (live > 0) & (sim[:, 0, 2] < FALL_PELVIS) & (ref[:, 0, 2] > REF_UPRIGHT)  # this frame
+        self.fell |= self.down
         previous, before = self._sim[1], self._sim[0]
         previous_ref, before_ref = self._ref[1], self._ref[0]
         self.vel += velocity_error(torch.stack([previous, sim]), torch.stack([previous_ref, ref]))[0] * live
@@ -251,11 +253,12 @@ class SlotSums:
 
 class ClipTrace:
     """The per-frame series of one recorded clip (in env slot ``i``): MPJPE_g and MPJPE_l, the
-    actor's route, and the simulated and reference body poses."""
+    actor's route, whether the frame counts as fallen (``SlotSums.down``: evaluation's own rule),
+    and the simulated and reference body poses (these from the clip's first frame, one more)."""
 
     def __init__(self, env: TrackingEnv, i: int):
         self.i = i
-        names = ("mpjpe_g", "mpjpe_l", "route", "sim_pos", "ref_pos", "sim_quat", "ref_quat")
+        names = ("mpjpe_g", "mpjpe_l", "route", "down", "sim_pos", "ref_pos", "sim_quat", "ref_quat")
         self.series: dict[str, list] = {k: [] for k in names}
         self._poses(env)
 
@@ -266,8 +269,9 @@ class ClipTrace:
         self.series["sim_quat"].append(env.art.body_quat[i].cpu().clone())
         self.series["ref_quat"].append(now["quat"][i, 0].cpu().clone())
 
-    def add(self, env: TrackingEnv, route: torch.Tensor | None) -> None:
+    def add(self, env: TrackingEnv, route: torch.Tensor | None, down: torch.Tensor) -> None:
         self.series["mpjpe_g"].append(float(env.info["mpjpe_g"][self.i]))
+        self.series["down"].append(bool(down[self.i]))
         self.series["mpjpe_l"].append(float(env.info["mpjpe_l"][self.i]))
         self.series["route"].append(int(route[self.i]) if route is not None else 0)
         self._poses(env)
@@ -336,7 +340,7 @@ def play_clips(
         played += playing
         sums.add(live, info, env.art.body_pos.clone(), env.now.torch["pos"][:, 0].clone(), route)
         for trace in traces.values():
-            trace.add(env, route)
+            trace.add(env, route, sums.down)
         finished = [s for s in range(n) if playing[s] and played[s] >= frames_left[slot_item[s]]]
         for s in finished:
             recorded = traces.pop(s).arrays() if s in traces else {}

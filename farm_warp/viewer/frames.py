@@ -14,8 +14,6 @@ import torch
 from farm_warp.env.config import EnvConfig
 from farm_warp.evaluation.rollout import (
     FAIL_MPJPE,
-    FALL_PELVIS,
-    REF_UPRIGHT,
     ClipEvaluator,
     ClipResult,
     check_policy,
@@ -86,7 +84,7 @@ def frames_of(label: str, result: ClipResult, speed: float, dt: float, routes: b
     mpjpe_g = np.asarray(tr["mpjpe_g"], dtype=np.float64)
     ref_speed = np.linalg.norm(np.diff(ref_pos, axis=0), axis=-1).mean(-1) / dt
     over = np.flatnonzero(mpjpe_g > FAIL_MPJPE)
-    down = np.flatnonzero((sim_pos[:, 0, 2] < FALL_PELVIS) & (ref_pos[:, 0, 2] > REF_UPRIGHT))
+    down = np.flatnonzero(np.asarray(tr["down"], dtype=bool))  # per step: pose frame k + 1
     return ClipFrames(
         label=label,
         clip=result.name,
@@ -101,5 +99,5 @@ def frames_of(label: str, result: ClipResult, speed: float, dt: float, routes: b
         route=np.asarray(tr["route"]) if routes else None,
         ref_speed=ref_speed,
         fail_frame=int(over[0]) + 1 if len(over) else None,
-        fall_frame=int(down[0]) if len(down) else None,
+        fall_frame=int(down[0]) + 1 if len(down) else None,
     )
