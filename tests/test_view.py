@@ -10,6 +10,7 @@ import json
 import shutil
 import socket
 import subprocess
+import threading
 import time
 import urllib.request
 from pathlib import Path
@@ -95,6 +96,20 @@ def test_the_clip_list_and_the_speed_replay_the_clip(embedded_library):
         app.speed.value = 1.5
         _wait(lambda: app.frames[0].speed == 1.5, 60, "a new speed did not replay the clip")
         assert app.frames[0].frames < run_frames
+        plays, play = [], app.players[0].play
+        app.players[0].play = lambda clip, speed: plays.append(speed) or play(clip, speed)
+        with app.lock:  # a play in progress; a drag's values arrive meanwhile, a callback thread each
+            drag = [threading.Thread(target=setattr, args=(app.speed, "value", s)) for s in (1.1, 1.2, 1.3, 1.25)]
+            for t in drag:
+                t.start()
+                time.sleep(0.05)
+            time.sleep(0.5)
+        for t in drag:
+            t.join(60)
+        assert plays == [app.speed.value] and app.frames[0].speed == app.speed.value, plays  # the last only
+        app.players[0].play = play
+        app.speed.value = 1.5
+        _wait(lambda: app.frames[0].speed == 1.5, 60, "a new speed did not replay the clip")
         app.frame.value = 5
         _wait(lambda: "frame 5/" in app.status.content, 10, "the frame slider did not pose frame 5")
         pelvis = np.array(app.sims[0].bodies[0].position)

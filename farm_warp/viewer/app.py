@@ -108,8 +108,13 @@ class ViewerApp:
 
     # ---------------------------------------------------------------- data
     def load(self, clip: str, speed: float) -> None:
-        """Play ``clip`` at ``speed`` with every checkpoint, then show its first frame."""
+        """Play ``clip`` at ``speed`` with every checkpoint, then show its first frame. A drag of
+        the speed slider sends a value per step, each callback in its own thread: one that the
+        controls have moved past while it waited, or that asks for what is shown, plays nothing."""
         with self.lock:
+            shown = (self.frames[0].clip, self.frames[0].speed) if self.frames else None
+            if (clip, speed) != (self._clip_name(), self.speed.value) or (clip, speed) == shown:
+                return
             self.status.content = f"playing **{clip}** at {speed:g}x ..."
             self.frames = [p.play(clip, speed) for p in self.players]
         self._refresh(clip)
