@@ -51,6 +51,28 @@ def test_zero_initialised_moe_returns_exactly_the_base_output(preset):
             assert torch.equal(p, q), k
 
 
+def test_running_norm_merges_batches_in_chunks_of_bounded_size():
+    """RunningNorm.update sums a batch a chunk of rows at a time: chunked or not, and in two
+    batches or one, the statistics are the batch's population mean and variance."""
+    from farm_warp.policy.layers import RunningNorm
+
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(64, 7, 5, generator=g) * 3.0 + torch.arange(5.0)  # rows of (5,) values, K = 7 each
+    whole, chunked, halves = RunningNorm((5,), eps=0.0), RunningNorm((5,), eps=0.0), RunningNorm((5,), eps=0.0)
+    whole.update(x)
+    chunked.update(x, chunk_elements=40)  # 8 rows a chunk: 56 chunks
+    halves.update(x[:32])
+    halves.update(x[32:], chunk_elements=5)
+    rows = x.reshape(-1, 5).double()
+    for norm in (whole, chunked, halves):
+        torch.testing.assert_close(norm.mean.double(), rows.mean(0), rtol=1e-6, atol=1e-6)
+        torch.testing.assert_close(norm.var.double(), rows.var(0, unbiased=False), rtol=1e-6, atol=1e-6)
+        assert float(norm.count) == rows.shape[0]
+    value = RunningNorm(())
+    value.update(x.flatten(), chunk_elements=100)
+    assert float(value.mean) == pytest.approx(float(x.double().mean()), rel=1e-6)
+
+
 def test_dynamic_expert_assignment_masks_and_weights():
     p = torch.tensor([[0.5, 0.3, 0.2], [0.1, 0.6, 0.3], [0.2, 0.2, 0.6]])
     active, w = dea_assignment(p)

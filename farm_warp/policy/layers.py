@@ -38,16 +38,23 @@ class RunningNorm(nn.Module):
         self.eps = eps
 
     @torch.no_grad()
-    def update(self, x: torch.Tensor, dist=None) -> None:
-        """Merge the statistics of batch ``x`` (over all ranks when ``dist`` is given)."""
-        x = x.reshape(-1, *self.mean.shape).double()
-        moments = torch.cat([x.new_tensor([float(x.shape[0])]), x.sum(0).reshape(-1), x.pow(2).sum(0).reshape(-1)])
+    def update(self, x: torch.Tensor, dist=None, chunk_elements: int = 2**25) -> None:
+        """Merge the statistics of batch ``x`` (over all ranks when ``dist`` is given). The sums are
+        taken in float64 a chunk of rows at a time (``chunk_elements`` values, 256 MB in float64):
+        a whole rollout's targets in float64, and their squares, would take 54 GB at 16384 envs."""
+        x = x.reshape(-1, *self.mean.shape)
+        k = self.mean.numel()
+        moments = torch.zeros(1 + 2 * k, dtype=torch.float64, device=x.device)
+        moments[0] = float(x.shape[0])
+        for part in x.split(max(chunk_elements // max(k, 1), 1)):
+            part = part.double()
+            moments[1 : 1 + k] += part.sum(0).reshape(-1)
+            moments[1 + k :] += part.pow(2).sum(0).reshape(-1)
         if dist is not None:
             dist.all_reduce_sum(moments)
         n = moments[0]
         if n <= 0:
             return
-        k = self.mean.numel()
         mean = (moments[1 : 1 + k] / n).reshape(self.mean.shape)
         var = (moments[1 + k :] / n).reshape(self.mean.shape) - mean.pow(2)
         total = self.count + n
