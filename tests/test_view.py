@@ -259,11 +259,16 @@ def test_the_page_shows_both_humanoids_and_the_slider_moves_them(embedded_librar
         _wait(lambda: len(server.get_clients()) > 0, 60, "the page did not connect to the viewer")
         sliders = "document.querySelectorAll('[role=slider]').length"
         _wait(lambda: tools.call("Runtime.evaluate", expression=sliders)["result"]["value"] >= 2, 60, "no sliders")
-        time.sleep(4.0)  # the scene's meshes arrive and render
-        first = tools.screenshot()
+        deadline = time.time() + 60.0  # the scene's meshes arrive and render (software WebGL: seconds)
+        while True:
+            first = tools.screenshot()
+            counts = [_coloured(first, c) for c in COLOURS[:2]]
+            if min(counts) > 300 or time.time() > deadline:
+                break
+            time.sleep(1.0)
         Path(tmp_path / "frame0.png").write_bytes(base64.b64decode(tools.call("Page.captureScreenshot")["data"]))
-        assert _coloured(first, COLOURS[0]) > 300, "the first humanoid (blue) is not drawn"
-        assert _coloured(first, COLOURS[1]) > 300, "the second humanoid (orange) is not drawn"
+        assert counts[0] > 300, f"the first humanoid (blue) is not drawn within 60 s ({counts[0]} pixels)"
+        assert counts[1] > 300, f"the second humanoid (orange) is not drawn within 60 s ({counts[1]} pixels)"
         before = [tuple(b.position) for b in app.sims[0].bodies]
         # the frame slider is the second: focus its thumb and press End (its last frame)
         tools.call("Runtime.evaluate", expression="document.querySelectorAll('[role=slider]')[1].focus()")
@@ -271,11 +276,15 @@ def test_the_page_shows_both_humanoids_and_the_slider_moves_them(embedded_librar
             tools.call("Input.dispatchKeyEvent", type=kind, key="End", code="End", windowsVirtualKeyCode=35)
         _wait(lambda: int(app.frame.value) == app.frame.max, 30, "the slider's move did not reach the viewer")
         _wait(lambda: [tuple(b.position) for b in app.sims[0].bodies] != before, 10, "the pose did not move")
-        time.sleep(2.0)
-        last = tools.screenshot()
+        deadline = time.time() + 30.0
+        while True:  # the new poses reach the page and render
+            last = tools.screenshot()
+            moved = int((np.abs(last[:, :-380] - first[:, :-380]).sum(-1) > 60).sum())
+            if moved > 500 or time.time() > deadline:
+                break
+            time.sleep(1.0)
         Path(tmp_path / "last.png").write_bytes(base64.b64decode(tools.call("Page.captureScreenshot")["data"]))
-        moved = np.abs(last[:, :-380] - first[:, :-380]).sum(-1) > 60
-        assert moved.sum() > 500, "the drawn pose did not change"
+        assert moved > 500, f"the drawn pose did not change within 30 s ({moved} pixels)"
     finally:
         browser.terminate()
         browser.wait(timeout=30)
