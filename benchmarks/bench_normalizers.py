@@ -38,12 +38,10 @@ def _status_bytes(field: str) -> int:
 def case(device: str, envs: int, horizon: int, chunk: int) -> dict:
     import torch
 
-    from farm_warp.policy.actor_critic import ActorCritic
-    from farm_warp.training.presets import make_config
+    from farm_warp.policy.layers import RunningNorm
 
-    cfg = make_config("base", "wide", num_envs=envs)
-    shapes = {"self": (358,), "targets": (15, 433), "terrain": (256,)}
-    policy = ActorCritic(cfg.policy, shapes, 69).to(device)
+    shapes = {"self": (358,), "targets": (15, 433), "terrain": (256,)}  # the targets share one normaliser
+    norms = {k: RunningNorm(s[-1:] if k == "targets" else s).to(device) for k, s in shapes.items()}
     g = torch.Generator(device=device).manual_seed(0)
     obs = {k: torch.randn(horizon, envs, *s, device=device, generator=g) * 2.0 + 0.5 for k, s in shapes.items()}
     gpu = device.startswith("cuda")
@@ -56,15 +54,15 @@ def case(device: str, envs: int, horizon: int, chunk: int) -> dict:
         before = _status_bytes("VmRSS")
     start = time.perf_counter()
     for k in obs:
-        policy.obs_norm[k].update(obs[k], chunk_elements=chunk)
+        norms[k].update(obs[k], chunk_elements=chunk)
     if gpu:
         torch.cuda.synchronize()
     seconds = time.perf_counter() - start
     peak = torch.cuda.max_memory_allocated() if gpu else _status_bytes("VmHWM")
-    reference = {k: v.reshape(-1, *policy.obs_norm[k].mean.shape).double() for k, v in obs.items()}
+    reference = {k: v.reshape(-1, *norms[k].mean.shape).double() for k, v in obs.items()}
     diff = 0.0
     for k, rows in reference.items():  # the statistics of a fresh normaliser are the batch's own
-        norm = policy.obs_norm[k]
+        norm = norms[k]
         for got, want in ((norm.mean, rows.mean(0)), (norm.var, rows.var(0, unbiased=False))):
             diff = max(diff, float(((got.double() - want).abs() / want.abs().clamp_min(1e-6)).max()))
         del rows

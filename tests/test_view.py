@@ -209,6 +209,14 @@ def _coloured(image: np.ndarray, colour: tuple[int, int, int], panel: int = 380)
     return int(((r > b + 70) & (r > g + 30)).sum())  # orange
 
 
+def _latest(take, good, seconds: float):
+    """``take()`` once a second until ``good`` of it, or ``seconds`` passed: the last value taken."""
+    deadline = time.time() + seconds
+    while not good(value := take()) and time.time() < deadline:
+        time.sleep(1.0)
+    return value
+
+
 def _wait(condition, seconds: float, what: str) -> None:
     deadline = time.time() + seconds
     while not condition():
@@ -259,13 +267,9 @@ def test_the_page_shows_both_humanoids_and_the_slider_moves_them(embedded_librar
         _wait(lambda: len(server.get_clients()) > 0, 60, "the page did not connect to the viewer")
         sliders = "document.querySelectorAll('[role=slider]').length"
         _wait(lambda: tools.call("Runtime.evaluate", expression=sliders)["result"]["value"] >= 2, 60, "no sliders")
-        deadline = time.time() + 60.0  # the scene's meshes arrive and render (software WebGL: seconds)
-        while True:
-            first = tools.screenshot()
-            counts = [_coloured(first, c) for c in COLOURS[:2]]
-            if min(counts) > 300 or time.time() > deadline:
-                break
-            time.sleep(1.0)
+        # the scene's meshes arrive and render (software WebGL: seconds)
+        first = _latest(tools.screenshot, lambda image: min(_coloured(image, c) for c in COLOURS[:2]) > 300, 60)
+        counts = [_coloured(first, c) for c in COLOURS[:2]]
         Path(tmp_path / "frame0.png").write_bytes(base64.b64decode(tools.call("Page.captureScreenshot")["data"]))
         assert counts[0] > 300, f"the first humanoid (blue) is not drawn within 60 s ({counts[0]} pixels)"
         assert counts[1] > 300, f"the second humanoid (orange) is not drawn within 60 s ({counts[1]} pixels)"
@@ -276,13 +280,8 @@ def test_the_page_shows_both_humanoids_and_the_slider_moves_them(embedded_librar
             tools.call("Input.dispatchKeyEvent", type=kind, key="End", code="End", windowsVirtualKeyCode=35)
         _wait(lambda: int(app.frame.value) == app.frame.max, 30, "the slider's move did not reach the viewer")
         _wait(lambda: [tuple(b.position) for b in app.sims[0].bodies] != before, 10, "the pose did not move")
-        deadline = time.time() + 30.0
-        while True:  # the new poses reach the page and render
-            last = tools.screenshot()
-            moved = int((np.abs(last[:, :-380] - first[:, :-380]).sum(-1) > 60).sum())
-            if moved > 500 or time.time() > deadline:
-                break
-            time.sleep(1.0)
+        changed = lambda image: int((np.abs(image[:, :-380] - first[:, :-380]).sum(-1) > 60).sum())  # noqa: E731
+        moved = changed(_latest(tools.screenshot, lambda image: changed(image) > 500, 30))  # the new poses render
         Path(tmp_path / "last.png").write_bytes(base64.b64decode(tools.call("Page.captureScreenshot")["data"]))
         assert moved > 500, f"the drawn pose did not change within 30 s ({moved} pixels)"
     finally:
