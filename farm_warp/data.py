@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from farm_warp.motion.formats import formats_help, motion_sources
-from farm_warp.utils.cli import Parser, add_physics_flag, command_main, positive_float
+from farm_warp.utils.cli import Parser, add_physics_flag, command_main, open_fraction, positive_float
 from farm_warp.utils.names import listed, unknown
 
 
@@ -42,6 +42,10 @@ def cmd_import(args) -> int:
         p = Path(p)
         if not p.exists():
             print(f"  SKIP  {p}: no such file or folder", file=sys.stderr)
+            continue
+        if p.is_file() and MotionLibrary.is_library_file(p):  # a library written here: its clips as they are
+            libraries.append(MotionLibrary.load(p))
+            print(f"  ok    {p}  (a motion library: {libraries[-1].num_clips} clips)")
             continue
         label = p.name if p.is_dir() else p.parent.name  # each folder given (or a file's folder) is one dataset
         files += [(f, label) for f in find_motion_files(p)]
@@ -70,10 +74,8 @@ def cmd_import(args) -> int:
         library = drop_implausible(library, args)
     library.save(args.out, compact=args.compact)
     total = library.durations.sum()
-    print(
-        f"wrote {args.out}: {library.num_clips} clips, {library.num_frames} frames ({total / 60:.1f} min); "
-        f"{len(report.skipped)} of {len(files)} files skipped"
-    )
+    skipped = f"; {len(report.skipped)} of {len(files)} files skipped" if files else ""
+    print(f"wrote {args.out}: {library.num_clips} clips, {library.num_frames} frames ({total / 60:.1f} min){skipped}")
     return 0
 
 
@@ -108,9 +110,10 @@ def cmd_inspect(args) -> int:
         f"{library.num_clips} clips, {library.num_frames} frames, {library.durations.sum():.1f} s; "
         f"datasets: {', '.join(library.datasets)}"
     )
-    print(f"{'clip':40s} {'dataset':16s} {'frames':>7s} {'seconds':>8s} {'fps':>5s}")
+    w = max(16, *(len(d) for d in library.datasets))
+    print(f"{'clip':40s} {'dataset':{w}s} {'frames':>7s} {'seconds':>8s} {'fps':>5s}")
     for c in library.clips:
-        print(f"{c.name[:40]:40s} {c.dataset[:16]:16s} {c.num_frames:7d} {c.duration:8.2f} {c.fps:5.0f}")
+        print(f"{c.name[:40]:40s} {c.dataset:{w}s} {c.num_frames:7d} {c.duration:8.2f} {c.fps:5.0f}")
     if args.check:
         checks = plausibility(library, args)
         bad = [c for c in checks if not c.plausible]
@@ -123,20 +126,47 @@ def cmd_inspect(args) -> int:
     return 0
 
 
+def cmd_split(args) -> int:
+    from farm_warp.motion.sources import load_motions
+    from farm_warp.motion.splits import make_split, write_split
+    from farm_warp.motion.stats import clip_bands
+
+    if not str(args.out).endswith(".json"):
+        raise ValueError(f"--out {args.out}: a split file must end in .json")
+    library = load_motions(args.motions, progress=not args.quiet)
+    bands = clip_bands(library)
+    split = make_split(bands, {c.name: c.dataset for c in library.clips}, args.validation, args.seed)
+    if not split.validation:
+        raise ValueError(
+            f"no (dataset, band) group of {', '.join(args.motions)} has two clips to split: nothing for validation"
+        )
+    write_split(split, args.out, motions=args.motions, seed=args.seed, stratified_by="dataset and dynamic band")
+    print(f"wrote {args.out}: {len(split.train)} training and {len(split.validation)} validation clips")
+    for dataset in library.datasets:
+        for band in sorted({bands[c.name] for c in library.clips if c.dataset == dataset}):
+            names = [c.name for c in library.clips if c.dataset == dataset and bands[c.name] == band]
+            held = sum(n in set(split.validation) for n in names)
+            print(f"  {dataset}, {band}: {len(names) - held} train, {held} validation")
+    return 0
+
+
 def cmd_stats(args) -> int:
     import numpy as np
 
     from farm_warp.motion.sources import load_spec
     from farm_warp.motion.stats import clip_speed_table, frame_joint_speed, plot_speed_survival
 
+    if args.png and Path(args.png).suffix.lower() not in (".png", ".svg", ".pdf"):
+        raise ValueError(f"--png {args.png}: the plot is written as .png, .svg or .pdf; name the file so")
     per_dataset = {}
-    print(f"{'clip':40s} {'dataset':16s} {'mean m/s':>9s} {'peak m/s':>9s}")
-    for spec in args.motions:
-        library = load_spec(spec, progress=not args.quiet)
+    libraries = {spec: load_spec(spec, progress=not args.quiet) for spec in args.motions}
+    w = max(16, *(len(d) for library in libraries.values() for d in library.datasets))
+    print(f"{'clip':40s} {'dataset':{w}s} {'mean m/s':>9s} {'peak m/s':>9s}")
+    for spec, library in libraries.items():
         label = Path(spec).stem if spec != "embedded" else "embedded (DeepMimic)"
         for row in clip_speed_table(library):
             print(
-                f"{row['clip'][:40]:40s} {row['dataset'][:16]:16s} {row['mean_joint_speed']:9.3f} "
+                f"{row['clip'][:40]:40s} {row['dataset']:{w}s} {row['mean_joint_speed']:9.3f} "
                 f"{row['peak_joint_speed']:9.3f}"
             )
         per_dataset[label] = np.concatenate([frame_joint_speed(library, i) for i in range(library.num_clips)])
@@ -195,9 +225,14 @@ def build_parser() -> argparse.ArgumentParser:
     common.add_argument("--quiet", action="store_true", help="no progress bars")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("import", parents=[common], help="motion files or folders -> one motion library file")
-    p.add_argument("paths", nargs="+", help=f"{formats_help()} files, folders of them (recursive), or 'embedded'")
+    p.add_argument(
+        "paths",
+        nargs="+",
+        help=f"{formats_help()} files, folders of them (recursive), 'embedded', or motion libraries written "
+        "by this command (merged, their clips and datasets as they are)",
+    )
     p.add_argument("--out", required=True, help="library file to write (.npz)")
-    p.add_argument("--dataset", help="dataset label of every clip (default: each clip's folder name)")
+    p.add_argument("--dataset", help="dataset label of every imported file's clip (default: each clip's folder name)")
     p.add_argument(
         "--compact",
         action="store_true",
@@ -222,11 +257,29 @@ def build_parser() -> argparse.ArgumentParser:
     plausible_flags(p)
     p.set_defaults(func=cmd_inspect)
     p = sub.add_parser(
-        "stats", parents=[common], help="per-clip mean and peak joint speed, and their survival function"
+        "stats",
+        parents=[common],
+        help="per clip, the mean and the peak over frames of the joints' mean speed (m/s; 'high-dynamic' "
+        "is a mean above 1.25), and their survival function",
     )
     p.add_argument("motions", nargs="+", help="one or more motion sources (each is one dataset)")
-    p.add_argument("--png", help="write the survival-function plot here")
+    p.add_argument("--png", metavar="OUT.png", help="write the survival-function plot here")
     p.set_defaults(func=cmd_stats)
+    p = sub.add_parser(
+        "split",
+        parents=[common],
+        help="a train / validation split of a motion source for train --split and evaluate --split",
+        description="Draws a split stratified by dataset and dynamic band (a mean joint speed above "
+        "1.25 m/s is high-dynamic): of every such group of two clips or more, about --validation of "
+        "them (at least one) are held out. Clips are held out one by one: takes of one performer or "
+        "one motion may fall on both sides; list them yourself for a stricter split (the file format: "
+        "farm_warp/motion/splits.py).",
+    )
+    p.add_argument("motions", nargs="+", help=motion_sources())
+    p.add_argument("--out", required=True, metavar="SPLIT.json", help="the split file to write")
+    p.add_argument("--validation", type=open_fraction, default=0.15, help="share held out (default 0.15)")
+    p.add_argument("--seed", type=int, default=0, help="which clips are drawn (default 0)")
+    p.set_defaults(func=cmd_split)
     p = sub.add_parser("play", parents=[common], help="render one reference clip to a GIF (headless)")
     p.add_argument("clip", help="clip name (see inspect)")
     p.add_argument("--motions", default="embedded", help=f"{motion_sources()} (default: embedded)")

@@ -40,6 +40,7 @@ from farm_warp.utils.cli import (
     Parser,
     add_physics_flag,
     command_main,
+    playback_speed,
     positive_float,
     positive_int,
 )
@@ -58,8 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         required=True,
         metavar="CKPT",
-        help="checkpoint file or run directory; repeat it to compare several against the first (e.g. a base "
-        "and its FARM variants), each on the same clips",
+        help="checkpoint file or run directory (its checkpoints/latest.pt); repeat it to compare several "
+        "against the first (e.g. a base and its FARM variants), each on the same clips",
     )
     p.add_argument(
         "--motions",
@@ -85,7 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="a train / validation split (benchmarks/splits/): report each dataset's training and "
         "validation clips apart, and each split's total",
     )
-    p.add_argument("--speed", type=positive_float, default=1.0, help="playback speed (default 1.0)")
+    p.add_argument("--speed", type=playback_speed, default=1.0, help="playback speed, at most 3 (default 1.0)")
     p.add_argument(
         "--band-threshold",
         type=positive_float,

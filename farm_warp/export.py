@@ -33,8 +33,8 @@ def build_parser() -> argparse.ArgumentParser:
         required=True,
         action="append",
         metavar="CKPT",
-        help="checkpoint file or run directory; repeat it to export the mean of several checkpoints' "
-        "weights (same policy architecture)",
+        help="checkpoint file or run directory (its checkpoints/latest.pt); repeat it to export the mean of "
+        "several checkpoints' weights (same policy architecture)",
     )
     p.add_argument("--weights", metavar="OUT.pt", help="write a weights-only checkpoint here")
     p.add_argument("--fp32", action="store_true", help="keep float32 weights (default: float16)")
@@ -56,6 +56,9 @@ def main(argv: list[str] | None = None) -> int:
             p.error("nothing to export: give --weights OUT.pt and/or --onnx OUT.onnx")
         if args.critic_apart and not args.weights:
             p.error("--critic-apart splits a --weights file: give --weights OUT.pt")
+        for flag, path, suffix in (("--weights", args.weights, ".pt"), ("--onnx", args.onnx, ".onnx")):
+            if path is not None and Path(path).suffix != suffix:
+                p.error(f"{flag} {path}: the file name must end in {suffix}")
         return args
 
     checks = lambda a: {"checkpoints": {"--checkpoint": a.checkpoint}}  # noqa: E731
@@ -78,6 +81,7 @@ def run(args) -> int:
     ckpt = ckpts[0] if len(ckpts) == 1 else average_checkpoints(ckpts)
     written = []
     if args.weights:
+        refuse_replacing_a_run(Path(args.weights))
         written += save_weights(ckpt, Path(args.weights), half=not args.fp32, critic_apart=args.critic_apart)
     if args.onnx:
         from farm_warp.policy.onnx_export import deployment_metadata, export_onnx
@@ -91,6 +95,24 @@ def run(args) -> int:
     for path in written:
         print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB, {source})")
     return 0
+
+
+def refuse_replacing_a_run(path: Path) -> None:
+    """A weights file written over a training checkpoint (a run's latest.pt, say) would end that
+    run's --resume: refused. Any other file there is the user's to replace."""
+    from farm_warp.policy.files import load_checkpoint
+
+    if not path.is_file():
+        return
+    try:
+        held = load_checkpoint(path)
+    except ValueError:  # not a checkpoint of ours
+        return
+    if not held.get("weights_only"):
+        raise ValueError(
+            f"--weights {path}: a training checkpoint (iteration {held.get('iteration')}) is there, and a "
+            "weights file would replace it, ending its run's --resume; give another path"
+        )
 
 
 if __name__ == "__main__":

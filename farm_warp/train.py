@@ -25,9 +25,11 @@ from farm_warp.utils.cli import (
     fraction,
     non_negative_int,
     physics_flag_options,
+    playback_speed,
     positive_float,
     positive_int,
 )
+from farm_warp.utils.names import listed
 from farm_warp.utils.progress import announce_build
 
 VARIANTS = MoEVariant.__args__  # type: ignore[attr-defined]
@@ -141,7 +143,14 @@ FLAGS: tuple[Flag, ...] = (
         ),
         from_config=lambda c: c.preset,
     ),
-    Flag("--num-envs", dict(type=positive_int, help="parallel envs (default: 16 small, 4096 fast, wide and paper)")),
+    Flag(
+        "--num-envs",
+        dict(
+            type=positive_int,
+            help="parallel envs (default: 16 small, 4096 fast, wide and paper; from a checkpoint, its count, "
+            "on a CPU at most 16)",
+        ),
+    ),
     Flag("--iterations", dict(type=positive_int, help="PPO iterations (default: the preset's)")),
     Flag(
         "--set",
@@ -194,10 +203,11 @@ FLAGS: tuple[Flag, ...] = (
         "--resume",
         dict(
             metavar="CKPT",
-            help="checkpoint file or run directory to continue exactly; a run writes its latest.pt every "
-            "checkpoint_every iterations (the preset's: 25 small, 50 fast and wide, 250 paper), once a "
-            "minute (checkpoint_every_min; --set checkpoint_every_min=none: by iterations only) and when "
-            "it stops, so a killed run re-runs at most the iterations of about a minute",
+            help="checkpoint file or run directory (its checkpoints/latest.pt) to continue exactly; a run "
+            "writes its latest.pt every checkpoint_every iterations (the preset's: 25 small, 50 fast and wide, "
+            "250 paper), once a minute (checkpoint_every_min; --set checkpoint_every_min=none: by iterations "
+            "only) and when it stops (Ctrl-C: after the iteration it is in), so a killed run re-runs at most "
+            "the iterations of about a minute",
         ),
     ),
     Flag(
@@ -219,7 +229,11 @@ FLAGS: tuple[Flag, ...] = (
         from_config=lambda c: c.seed,
         init_applies=True,
     ),
-    Flag("--base-checkpoint", dict(metavar="CKPT", help="base policy for --stage mine and farm"), mining=True),
+    Flag(
+        "--base-checkpoint",
+        dict(metavar="CKPT", help="base policy for --stage mine and farm (a file, or a run directory: its latest.pt)"),
+        mining=True,
+    ),
     Flag(
         "--variant",
         dict(choices=VARIANTS, help="FARM variant / ablation (default: {default})"),
@@ -228,7 +242,7 @@ FLAGS: tuple[Flag, ...] = (
     ),
     Flag(
         "--speed",
-        dict(type=positive_float, help="playback speed for --stage mine (default: {default})"),
+        dict(type=playback_speed, help="playback speed for --stage mine, at most 3 (default: {default})"),
         default=MINING_SPEED,
         mining=True,
     ),
@@ -331,6 +345,8 @@ def run(args, dist, device: str | None) -> int:
             "--set env.speed_min=... --set env.speed_max=..."
         )
     cfg, specs, start, out = run_config(args, device, out)
+    if start is None or start.mode != "resume":
+        refuse_existing_run(out)
     motions, validation = run_motions(args, specs, start, device, progress)
     resume = resumed(start)
     split = args.split or (resume.get("split_file") if resume is not None else None)
@@ -386,7 +402,7 @@ def run(args, dist, device: str | None) -> int:
                 trainer.iteration,
             )
         )
-    return 0
+    return 130 if trainer.interrupted else 0  # a shell's code for Ctrl-C: the run did not end
 
 
 def resume_note(ckpt: dict, out: Path, iterations: int) -> str:
@@ -495,18 +511,22 @@ def start_config(args, start, device: str):
                 set_seed(cfg, args.seed)
             if args.bf16:
                 cfg.ppo.bf16 = True
-            if args.num_envs:  # new episodes anyway: any count, same minibatch size
-                set_num_envs(cfg, args.num_envs)
+            envs = args.num_envs or cpu_scale_envs(args, cfg.env.num_envs, device)
+            if envs:  # new episodes anyway: any count, same minibatch size
+                set_num_envs(cfg, envs)
         if args.iterations:
             cfg.iterations = args.iterations
     else:
         base_cfg = checkpoint_config(start.checkpoint) if start is not None else None  # FARM's base
         default = base_cfg.preset if base_cfg is not None and base_cfg.preset in PRESETS else None
         preset = args.preset or default or ("fast" if device.startswith("cuda") else "small")
+        envs = args.num_envs
+        if envs is None and default is not None and args.preset is None:  # the base's preset
+            envs = cpu_scale_envs(args, make_config(args.stage, preset).env.num_envs, device)
         cfg = make_config(
             args.stage,
             preset,
-            num_envs=args.num_envs,
+            num_envs=envs,
             iterations=args.iterations,
             seed=args.seed,
             variant=args.variant,
@@ -521,6 +541,32 @@ def start_config(args, start, device: str):
             "from a policy with --init-from"
         )
     return cfg
+
+
+def cpu_scale_envs(args, envs: int, device: str) -> int | None:
+    """The env count a run takes from a checkpoint (--init-from; FARM: its base's preset) on a CPU
+    when no flag names one: the CPU preset's (16), where the checkpoint's GPU count (4096) would
+    fill the memory of a small machine; None to keep ``envs``."""
+    from farm_warp.training.presets import make_config
+
+    if device.startswith("cuda") or args.num_envs or args.preset:
+        return None
+    small = make_config(args.stage, "small").env.num_envs
+    if envs <= small:
+        return None
+    print(f"on {device}: {small} envs, not the checkpoint's {envs} (--num-envs N to choose)", file=sys.stderr)
+    return small
+
+
+def refuse_existing_run(out: Path) -> None:
+    """A new run writes its own checkpoints, progress.csv and TensorBoard logs: into a folder that
+    holds another run's, it would replace the one and mix the others."""
+    held = [name for name in ("checkpoints/latest.pt", "progress.csv") if (out / name).exists()]
+    if held:
+        raise ValueError(
+            f"--out {out} already holds a run ({', '.join(held)}): --resume {out} continues it; "
+            "give another --out for a new run (or delete that folder)"
+        )
 
 
 def refuse_nothing_to_train(cfg, ckpt: dict, flag: str) -> None:
@@ -558,6 +604,13 @@ def run_motions(args, specs, start, device: str, progress: bool):
         )
     names = [m["name"] for m in resume.get("motion_manifest", [])]
     held_out = [m["name"] for m in resume.get("validation_manifest", [])]
+    absent = [n for n in names + held_out if n not in set(motions.names)]
+    if absent:
+        saved = " ".join(resume.get("motion_specs") or ["embedded"])
+        raise ValueError(
+            f"--resume {resume.get('path', 'checkpoint')}: the run's clips {listed(absent, 5)} are not in "
+            f"the motions given; resume with the run's own (--motions {saved}, or no --motions)"
+        )
     validation = motions.select(held_out) if held_out else None
     if names and motions.names != names:  # e.g. a run trained on a subset of its motions
         motions = motions.select(names)

@@ -31,7 +31,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--checkpoint",
         action="append",
         metavar="CKPT",
-        help="a checkpoint or run directory; give it twice to compare two (the first is the reference of the two)",
+        help="a checkpoint file or run directory (its checkpoints/latest.pt); give it twice to see two side by side "
+        "(the first blue, the second orange)",
     )
     p.add_argument("--motions", nargs="+", metavar="SPEC", help=f"{motion_sources()} (default: embedded)")
     p.add_argument("--clip", help="the clip to open first (default: the first, or with --from-eval the worst)")

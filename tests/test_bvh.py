@@ -358,8 +358,8 @@ BONES = {
     "forearms": [("L_Elbow", "L_Wrist"), ("R_Elbow", "R_Wrist")],
 }
 # Mean angle between our bones and the source's (its own FK, unscaled), degrees, measured on the
-# files below: CMU CC_Base thighs 1.5, shins 0.7, upper arms 6.1, forearms 1.1; Bandai 1.6, 0.9,
-# 5.0, 3.5; cgspeed 4.7, 1.4, 13.4, 3.7. The upper arms follow the shoulders, which the trunk's
+# files below: CMU CC_Base thighs 1.5, shins 0.7, upper arms 6.0, forearms 1.0; Bandai 1.6, 0.9,
+# 5.0, 3.5; cgspeed 4.2, 0.8, 14.0, 3.0. The upper arms follow the shoulders, which the trunk's
 # scale places: cgspeed's short trunk (scaled 1.38x by its height) puts them wider than ours.
 BONE_BOUND_DEG = {
     "CC_Base": {"thighs": 3.0, "shins": 2.0, "upper arms": 8.0, "forearms": 3.0},
@@ -371,6 +371,7 @@ BONE_BOUND_DEG = {
 def _bone_angles(motion, clip) -> dict[str, np.ndarray]:
     smap, index = bvh_rigs.detect_rig(motion)
     pos, _ = forward_kinematics(motion)
+    pos = pos[clip.meta["dropped_leading_frames"] :]  # the clip starts after them
     src = (pos @ Y_UP_TO_OURS.T)[:: round(motion.fps / 30.0)][: clip.num_frames]
     n = min(len(src), clip.num_frames)
     out = {}
@@ -544,25 +545,35 @@ def test_retargeted_clips_are_cached_per_file(tmp_path, cache, cmu_bvh_dir, monk
     assert len(calls) == 4
 
 
-def test_a_leading_glitch_frame_is_cut_away(cmu_bvh_dir):
+def test_a_leading_glitch_frame_is_cut_away(cmu_bvh_dir, cgspeed_bvh_dir):
     """CMU subject 7's trials begin with one frame 1.8 m from the rest (the plausibility check's
-    PD replay lost them at once): the importer drops it, and the motion starts where it should."""
-    root = np.zeros((10, 3))
-    root[1:, 0] = 1.8 + 0.02 * np.arange(9)  # frame 0 elsewhere, then a walk at 1.2 m/s (60 fps)
-    assert br.leading_jumps(root, 60.0) == 1
-    assert br.leading_jumps(root[1:], 60.0) == 0
+    PD replay lost them at once), and the "cgspeed" conversions with a rest pose, arms out, from
+    which the joints snap to the capture: the importer drops such frames, and the motion starts
+    where it should."""
+    root = np.zeros((10, 1, 3))
+    root[1:, 0, 0] = 1.8 + 0.02 * np.arange(9)  # frame 0 elsewhere, then a walk at 1.2 m/s (60 fps)
+    assert br.leading_jumps(root, 0, 60.0) == 1
+    assert br.leading_jumps(root[1:], 0, 60.0) == 0
     third = root[1:].copy()
-    third[3, 0] += 1.8  # one bad frame at index 3: the first four frames go
-    assert br.leading_jumps(third, 60.0) == 4
+    third[3, 0, 0] += 1.8  # one bad frame at index 3: the first four frames go
+    assert br.leading_jumps(third, 0, 60.0) == 4
     late = root[1:].copy()
-    late[br.LEADING_GLITCH_FRAMES, 0] += 1.8  # past the first frames: not cut (the importer refuses it)
-    assert br.leading_jumps(late, 60.0) is None
-    motion = read_bvh(cmu_bvh_dir / "007_04.bvh")
-    motion = dataclasses.replace(motion, values=motion.values[:120])
-    clip = br.retarget_motion(motion)
-    assert clip.meta["dropped_leading_frames"] == 1
-    steps = np.linalg.norm(np.diff(clip.body_pos, axis=0), axis=-1).mean(-1)
-    assert steps.max() < 0.1, f"the clip still jumps {steps.max():.2f} m between frames"
+    late[br.LEADING_GLITCH_FRAMES, 0, 0] += 1.8  # past the first frames: not cut (the importer refuses it)
+    assert br.leading_jumps(late, 0, 60.0) is None
+    # the root still, the other joints 0.3 m away on average in the first frame: a snap
+    body = np.repeat(root[1:], 4, axis=1)
+    body[:, 1:, 2] += 1.0
+    assert br.leading_jumps(body, 0, 60.0) == 0
+    snap = body.copy()
+    snap[0, 1:, 1] += 0.4
+    assert br.leading_jumps(snap, 0, 60.0) == 1
+    for directory, name in ((cmu_bvh_dir, "007_04.bvh"), (cgspeed_bvh_dir, "07_01_first37.bvh")):
+        motion = read_bvh(directory / name)
+        motion = dataclasses.replace(motion, values=motion.values[:120])
+        clip = br.retarget_motion(motion)
+        assert clip.meta["dropped_leading_frames"] == 1, name
+        steps = np.linalg.norm(np.diff(clip.body_pos, axis=0), axis=-1).mean(-1)
+        assert steps.max() < 0.1, f"{name}: the clip still jumps {steps.max():.2f} m between frames"
 
 
 def test_files_read_by_several_processes_are_the_clips_one_reads(tmp_path, monkeypatch, bandai_bvh_dir):

@@ -74,7 +74,7 @@ def test_wrong_names_get_the_closest_ones_and_cut_lists_say_so(embedded_library,
     from farm_warp.motion.selection import select_clips
 
     with pytest.raises(
-        ValueError, match=r"clips not in the motion library: 'walkk' \(did you mean 'walk'\?\); it has 15 clips"
+        ValueError, match=r"--clips: clips not in the motions: 'walkk' \(did you mean 'walk'\?\); it has 15 clips"
     ):
         select_clips(embedded_library, ["walkk"])
     with pytest.raises(SystemExit):
@@ -116,3 +116,34 @@ def test_one_refused_file_gets_one_line(tmp_path, capsys):
         == f"error: {text}: not a BVH file: it does not start with HIERARCHY; {tmp_path / 'x.npz'} not written"
     )
     assert not (tmp_path / "x.npz").exists()
+
+
+def test_a_reader_that_goes_away_ends_a_listing_quietly():
+    """`data stats ... | head -1`: the listing stops without a BrokenPipeError traceback."""
+    run = subprocess.run(
+        f"{sys.executable} -m farm_warp.data stats embedded | head -1",
+        shell=True,
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+    )
+    assert len(run.stdout.splitlines()) == 1 and "Traceback" not in run.stderr, run.stderr[-800:]
+
+
+def test_the_first_ctrl_c_is_a_request_and_the_second_stops_at_once(capsys):
+    import os
+    import signal
+    import time
+
+    from farm_warp.utils.interrupts import deferred_interrupt
+
+    before = signal.getsignal(signal.SIGINT)
+    with pytest.raises(KeyboardInterrupt):
+        with deferred_interrupt("stopping at the next step") as asked:
+            os.kill(os.getpid(), signal.SIGINT)
+            assert asked.wait(5)
+            assert "Ctrl-C: stopping at the next step (Ctrl-C again to stop at once)" in capsys.readouterr().err
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(5)  # the handler raises at once; the sleep is never finished
+    assert signal.getsignal(signal.SIGINT) is before

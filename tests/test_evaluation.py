@@ -326,7 +326,7 @@ def test_evaluate_cli_bad_input_names_it_and_overwrites_nothing(tiny_checkpoint,
     assert eval_cli.main(["--checkpoint", str(bad), "--out", str(out), "--quiet"]) == 2
     assert "mismatch.pt" in capsys.readouterr().err
     for flags, message in (
-        (["--clips", "wlak"], "clips not in the motion library: 'wlak' (did you mean 'walk'?); it has 15 clips"),
+        (["--clips", "wlak"], "--clips: clips not in the motions: 'wlak' (did you mean 'walk'?); it has 15 clips"),
         (["--skip-clips", "wlak"], "--skip-clips: clips not in the motions: 'wlak' (did you mean 'walk'?)"),
         (["--clips", "walk", "--skip-clips", "walk"], "leave no clip"),
     ):

@@ -86,6 +86,16 @@ def test_export_cli_weights_and_onnx(embedded_library, tmp_path, capsys):
 
     meta = json.loads({p.key: p.value for p in onnx.load(str(onnx_path)).metadata_props}["farm_warp"])
     assert meta["residual_actions"] is True and meta["action_scale"] == 1.0 and len(meta["kp"]) == 69
+    # a weights file over the run's own training checkpoint would end its --resume; names say the format
+    latest = run / "checkpoints" / "latest.pt"
+    capsys.readouterr()
+    assert export_cli.main(["--checkpoint", str(run), "--weights", str(latest)]) == 2
+    assert "a training checkpoint (iteration 1) is there" in capsys.readouterr().err
+    assert not load_checkpoint(latest).get("weights_only")
+    for flag, name in (("--weights", "w.onnx"), ("--onnx", "p.pt")):
+        with pytest.raises(SystemExit):
+            export_cli.main(["--checkpoint", str(run), flag, str(tmp_path / name)])
+        assert f"{flag} {tmp_path / name}: the file name must end in" in capsys.readouterr().err
     with pytest.raises(CheckpointError, match="weights only"):
         Trainer(
             cfg, embedded_library.select(["walk"]), "cpu", tmp_path / "again", start=Start.resume(small), progress=False

@@ -51,3 +51,7 @@ def test_broken_copies_are_flagged_for_their_reason(checked):
     assert any(p.startswith("floats") for p in checks["floating"].problems), checks["floating"].problems
     assert any("PD replay loses the reference" in p for p in checks["jitter"].problems), checks["jitter"].problems
     assert not any("penetrates" in p or "floats" in p for p in reference_problems(library, 0, PlausibilityConfig()))
+    # a clip shorter than the replay must hold is flagged by its length (the real clip is not)
+    assert reference_problems(library, 0, PlausibilityConfig(min_hold_s=10.0)) == [
+        f"lasts {library.durations[0]:.2f} s, less than the 10 s a replay must hold"
+    ]

@@ -112,3 +112,25 @@ def test_corpus_v2_is_what_make_split_draws_from_the_data(tmp_path, request):
         committed["validation"],
         committed["groups"],
     )
+
+
+def test_a_user_splits_their_own_motions_by_dataset_and_dynamic_band(embedded_library, tmp_path, capsys):
+    from farm_warp import data as data_cli
+    from farm_warp.motion.selection import select_clips
+    from farm_warp.motion.stats import clip_bands
+
+    path = tmp_path / "mine.json"
+    assert data_cli.main(["split", "embedded", "--out", str(path), "--validation", "0.2", "--quiet"]) == 0
+    assert f"wrote {path}: " in capsys.readouterr().out
+    split = read_split(path)
+    bands = clip_bands(embedded_library)
+    assert sorted(split.train + split.validation) == sorted(embedded_library.names)
+    assert split.families == bands
+    for band in set(bands.values()):  # every band of two clips or more is on both sides
+        names = [n for n, b in bands.items() if b == band]
+        assert len(names) < 2 or {n in split.validation for n in names} == {True, False}, band
+    train, validation = select_clips(embedded_library, split_path=str(path))
+    assert validation is not None and sorted(validation.names) == split.validation
+    assert train.names == split.train
+    assert data_cli.main(["split", "embedded", "--out", str(tmp_path / "s.txt")]) == 2
+    assert "a split file must end in .json" in capsys.readouterr().err

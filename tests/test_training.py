@@ -503,6 +503,35 @@ def test_mining_lists_exactly_the_clips_a_policy_fails(embedded_library, tmp_pat
     assert all(margins[n] > 0.6 for n in collapse) and all(margins[n] < 0.3 for n in set(names) - collapse), margins
 
 
+def test_ctrl_c_ends_a_run_after_its_iteration_with_a_checkpoint_that_resumes(tmp_path, monkeypatch, capsys):
+    import os
+    import signal
+
+    run = tmp_path / "run"
+    common = ["--clips", "walk", "--num-envs", "2", "--set", "ppo.horizon=4", "--eval-every", "0", "--quiet"]
+    rollout = Trainer.rollout
+
+    def interrupted(self):
+        if self.iteration == 2:  # Ctrl-C during the third iteration's rollout
+            os.kill(os.getpid(), signal.SIGINT)
+        return rollout(self)
+
+    before = signal.getsignal(signal.SIGINT)
+    monkeypatch.setattr(Trainer, "rollout", interrupted)
+    assert train_cli.main(["--iterations", "6", "--out", str(run), *common]) == 130
+    out, err = capsys.readouterr()
+    assert "Ctrl-C: stopping after this iteration" in err and "done (interrupted by Ctrl-C" in out
+    assert f"--resume {run}" in out and signal.getsignal(signal.SIGINT) is before
+    assert load_checkpoint(run)["iteration"] == 3
+    assert [r["iteration"] for r in csv.DictReader(open(run / "progress.csv"))][-1] == "3"
+    monkeypatch.setattr(Trainer, "rollout", rollout)
+    # a new run into the same folder would replace its checkpoints and mix its logs
+    assert train_cli.main(["--iterations", "2", "--out", str(run), *common]) == 2
+    assert f"--out {run} already holds a run" in capsys.readouterr().err
+    assert train_cli.main(["--resume", str(run), "--quiet"]) == 0
+    assert load_checkpoint(run)["iteration"] == 6
+
+
 def test_init_from_a_weights_file_starts_a_new_run_where_the_policy_left_off(tmp_path, capsys):
     from farm_warp import export as export_cli
 
@@ -707,3 +736,17 @@ def test_resume_says_where_it_continues(embedded_library, tmp_path, capsys):
     assert "iterations 3-4, logged after it, run again" in err
     assert "physics mujoco_c (auto on cpu)" in err and "CPU thread" in err
     assert "--set checkpoint_every_min=none" in " ".join(train_cli.build_parser().format_help().split())
+
+
+def test_a_run_from_a_gpu_checkpoint_on_a_cpu_takes_the_cpu_s_env_count(capsys):
+    """FARM from a base of the `fast` preset (4096 envs) on a CPU, or --init-from it: 16 envs, said
+    in a line, unless --num-envs (or --preset) names them; on a GPU the preset's count."""
+    base = str(Path(__file__).resolve().parents[1] / "checkpoints" / "base_fast.pt")
+    for argv in (["--stage", "farm", "--base-checkpoint", base], ["--init-from", base]):
+        args = train_cli.parse_args(argv)
+        start = train_cli.resolve_start(args)
+        assert train_cli.start_config(args, start, "cpu").env.num_envs == 16
+        assert "on cpu: 16 envs, not the checkpoint's 4096 (--num-envs N to choose)" in capsys.readouterr().err
+        assert train_cli.start_config(args, start, "cuda").env.num_envs == 4096
+        chosen = train_cli.parse_args([*argv, "--num-envs", "64"])
+        assert train_cli.start_config(chosen, start, "cpu").env.num_envs == 64

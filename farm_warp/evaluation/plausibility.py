@@ -59,6 +59,9 @@ def reference_problems(library: MotionLibrary, index: int, cfg: PlausibilityConf
     low = lowest_point(pos, quat).numpy()
     fps = library.clips[index].fps
     out = []
+    duration = library.clips[index].duration
+    if duration < cfg.min_hold_s:  # no replay window can show it holds; a policy sees a few steps of it
+        out.append(f"lasts {duration:.2f} s, less than the {cfg.min_hold_s:g} s a replay must hold")
     if low.min() < -cfg.max_penetration:
         f = int(low.argmin())
         out.append(f"penetrates the ground by {-100 * low.min():.1f} cm (frame {f}, {f / fps:.2f} s)")

@@ -73,6 +73,12 @@ def read_amass(path: str | Path) -> tuple[np.ndarray, np.ndarray, float]:
     with data:
         keys = set(data.files)
         for key in ("poses", "trans"):
+            if key not in keys and "meta" in keys and _is_library(path):
+                raise MotionFileError(
+                    path,
+                    "a farm_warp motion library, not an AMASS file: name it on its own "
+                    "(--motions FILE loads it, data import FILE merges it)",
+                )
             if key not in keys:
                 raise MotionFileError(path, f"missing key '{key}' (keys present: {sorted(keys)})")
         fps_key = next((k for k in FRAMERATE_KEYS if k in keys), None)
@@ -146,3 +152,9 @@ def clip_smpl_rotations(clip: Clip) -> np.ndarray:
     out[:, 0] = rot.multiply(body_quat[:, 0], rot.conjugate(_basis_quat()))
     out[:, list(sk.OURS_TO_SMPL[1:])] = ours_to_smpl_local(local_ours)
     return out.numpy()
+
+
+def _is_library(path: Path) -> bool:
+    from farm_warp.motion.library import MotionLibrary  # here only: it imports Warp
+
+    return MotionLibrary.is_library_file(path)

@@ -106,12 +106,16 @@ MAX_HUMAN_SPEED = 12.0  # m/s; a root faster than this between two source frames
 LEADING_GLITCH_FRAMES = 5  # how far into a file a glitch is cut away rather than refused
 
 
-def leading_jumps(root: np.ndarray, fps: float) -> int | None:
-    """Source frames to drop at the start: up to the last of the first few frames from which the
-    root moves faster than a person can (CMU subject 7's trials begin with one frame 1.8 m away
-    from the rest, which the plausibility check found). None: the jumps go on past those frames
-    (not a glitch at the start: the file is refused)."""
-    speed = np.linalg.norm(np.diff(root[: LEADING_GLITCH_FRAMES + 2], axis=0), axis=-1) * fps
+def leading_jumps(pos: np.ndarray, root: int, fps: float) -> int | None:
+    """Source frames to drop at the start (``pos``: (T, J, 3) joint positions in m): up to the last
+    of the first few frames from which the root, or the joints on average, move faster than a
+    person can. CMU subject 7's trials begin with one frame 1.8 m away from the rest, which the
+    plausibility check found; the common "cgspeed" conversions of CMU begin with a rest pose, arms
+    out, from which the joints snap to the first captured pose. None: the jumps go on past those
+    frames (not a glitch at the start: the file is refused)."""
+    head = pos[: LEADING_GLITCH_FRAMES + 2]
+    steps = np.linalg.norm(np.diff(head, axis=0), axis=-1) * fps  # (frames - 1, J)
+    speed = np.maximum(steps[:, root], steps.mean(axis=1))
     fast = np.flatnonzero(speed > MAX_HUMAN_SPEED)
     if not len(fast):
         return 0
@@ -132,11 +136,11 @@ def source_motion(motion: BvhMotion, smap: SkeletonMap, index: dict[str, int]) -
     m = axes_to_ours(smap.up_axis)
     pos, mat = forward_kinematics(motion)
     root = next(i for i, j in enumerate(motion.joints) if j.parent < 0)
-    skip = leading_jumps(smap.unit_scale * pos[:, root], motion.fps)
+    skip = leading_jumps(smap.unit_scale * pos, root, motion.fps)
     if skip is None:
         raise MotionFileError(
             motion.path,
-            f"the root moves faster than {MAX_HUMAN_SPEED:g} m/s between its first "
+            f"the root or the joints on average move faster than {MAX_HUMAN_SPEED:g} m/s between its first "
             f"{LEADING_GLITCH_FRAMES + 1} frames (a unit or capture glitch)",
         )
     pos, mat = pos[skip:], mat[skip:]

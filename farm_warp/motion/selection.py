@@ -49,6 +49,10 @@ def select_clips(
     ``skip``: leave these out. ``split_path``: the split's training clips (``clips`` within them)
     and, apart, its validation clips."""
     names = clip_names(clips) if clips else None
+    if names is not None:
+        absent = [n for n in names if n not in set(motions.names)]
+        if absent:
+            raise ValueError(f"--clips: {unknown_names('clips', absent, motions.names, 'in the motions')}")
     validation = None
     if split_path is not None:
         split = read_split(split_path)

@@ -27,6 +27,7 @@ class Start:
 
     @classmethod
     def resume(cls, ckpt: dict) -> Start:
+        refuse_weights_only(ckpt)
         return cls("resume", ckpt)
 
     @classmethod
@@ -89,15 +90,20 @@ def upgrade_config(config: dict) -> dict:
 
 # What a run checks of a checkpoint before it takes anything from it; the Trainer then loads what
 # it needs itself (Trainer.load_state_dict, Trainer's init and FARM starts).
+def refuse_weights_only(ckpt: dict) -> None:
+    """Resuming continues a run exactly: it needs the optimiser and env state a weights file lacks."""
+    if ckpt.get("weights_only"):
+        raise CheckpointError(
+            ckpt.get("path", "checkpoint"),
+            "holds weights only (no optimiser or env state): evaluate it, or start a new "
+            "run from its policy (--init-from); resuming needs a training checkpoint",
+        )
+
+
 def check_resumable(ckpt: dict, manifest: list[dict]) -> None:
     """A checkpoint that ``--resume`` can continue exactly on the motions of ``manifest``."""
     where = ckpt.get("path", "checkpoint")
-    if ckpt.get("weights_only"):
-        raise CheckpointError(
-            where,
-            "holds weights only (no optimiser or env state): evaluate it, or start a new "
-            "run from its policy; resuming needs a training checkpoint",
-        )
+    refuse_weights_only(ckpt)
     saved = [(m["name"], m["sha256_16"]) for m in ckpt.get("motion_manifest", [])]
     if saved != [(m["name"], m["sha256_16"]) for m in manifest]:
         raise CheckpointError(

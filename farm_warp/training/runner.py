@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import threading
 import time
 import warnings
 from pathlib import Path
@@ -32,6 +33,7 @@ from farm_warp.training.rollout_stats import RolloutStats
 from farm_warp.training.weight_average import WeightAverage
 from farm_warp.utils.configs import to_dict
 from farm_warp.utils.distributed import SINGLE, Dist
+from farm_warp.utils.interrupts import deferred_interrupt
 from farm_warp.utils.progress import progress_bar
 
 RANK_SEED_STRIDE = 1000  # rank r draws its action noise from seed + 1000 r
@@ -125,7 +127,9 @@ class Trainer:
         self.last_eval_iteration = -1
         self.target_reached = False
         self.stop_reason: str | None = None
-        self.resumable_stop = False  # stopped by stop_after_s, before the run's own end
+        self.resumable_stop = False  # stopped by stop_after_s or Ctrl-C, before the run's own end
+        self.interrupted = False  # stopped by Ctrl-C (after a whole iteration, with a checkpoint)
+        self._interrupt: threading.Event | None = None  # set by the first Ctrl-C while train() runs
         self._end: tuple | None = None  # (last iteration, start time, seconds allowed) while train() runs
         self._last_pass_full = True
         self._last_save = time.perf_counter()  # when a checkpoint was last written (checkpoint_every_min)
@@ -135,7 +139,8 @@ class Trainer:
         """Train to ``iterations`` (default: the config's), the target success rate, the config's
         time limit, or ``stop_after_s`` seconds of this call, whichever comes first; the reason
         is left in ``stop_reason`` (None when the iterations ran out). The last iteration always
-        carries an evaluation of the final policy."""
+        carries an evaluation of the final policy. A first Ctrl-C ends the run after the current
+        iteration with a checkpoint, and without that evaluation (``interrupted``)."""
         last = iterations or self.cfg.iterations
         self._end = (last, time.perf_counter(), stop_after_s)
         bar = progress_bar(
@@ -143,17 +148,25 @@ class Trainer:
         )
         values: dict[str, float] = {}
         self._last_save = time.perf_counter()
+        when = "stopping after this iteration, with a checkpoint that --resume continues"
         try:
-            if self._fresh_run and self.cfg.evaluation.every and self.last_eval_iteration != self.iteration:
-                self._evaluate_and_log()  # the starting policy: where the learning curve starts
-            while self.iteration < last and self.stop_reason is None:
-                values = self.train_iteration()
-                bar.set_postfix(self._postfix(values))
-                bar.update(1)
-                finished = self.stop_reason is not None or self.iteration == last
-                if self.iteration % self.cfg.checkpoint_every == 0 or finished or self._new_best or self._save_due():
-                    self.save()
+            with deferred_interrupt(when) as self._interrupt:
+                if self._fresh_run and self.cfg.evaluation.every and self.last_eval_iteration != self.iteration:
+                    self._evaluate_and_log()  # the starting policy: where the learning curve starts
+                while self.iteration < last and self.stop_reason is None:
+                    values = self.train_iteration()
+                    bar.set_postfix(self._postfix(values))
+                    bar.update(1)
+                    finished = self.stop_reason is not None or self.iteration == last
+                    if (
+                        self.iteration % self.cfg.checkpoint_every == 0
+                        or finished
+                        or self._new_best
+                        or self._save_due()
+                    ):
+                        self.save()
         finally:
+            self._interrupt = None
             bar.close()
             self._end = None
             if self.logger is not None:
@@ -182,6 +195,16 @@ class Trainer:
         elif stop_after_s is not None and time.perf_counter() - started >= stop_after_s:
             self.stop_reason = f"stopped after {stop_after_s / 60:.1f} min (resume to continue)"
             self.resumable_stop = True
+        elif self._interrupt_requested():
+            self.stop_reason = "interrupted by Ctrl-C (resume to continue)"
+            self.resumable_stop = self.interrupted = True
+
+    def _interrupt_requested(self) -> bool:
+        """Whether Ctrl-C asked the run to stop (rank 0's, for every rank: they stop together)."""
+        asked = self._interrupt is not None and self._interrupt.is_set()
+        if self.dist.enabled:
+            asked = bool(self.dist.from_main({"stop": torch.tensor(float(asked), device=self.device)})["stop"] > 0)
+        return asked
 
     def _postfix(self, values: dict[str, float]) -> dict[str, str]:
         post = {"env-steps/s": f"{values['perf/env_steps_per_s']:.0f}", "reward": f"{values['train/reward']:.3f}"}
@@ -226,7 +249,13 @@ class Trainer:
             values.update(self._evaluate())
         self._check_stop()
         final = self._end is not None and (self.stop_reason is not None or self.iteration == self._end[0])
-        if every and final and (self.last_eval_iteration != self.iteration or not self._last_pass_full):
+        # Ctrl-C stops without the final pass: it changes no state that a resumed run reads.
+        if (
+            every
+            and final
+            and not self.interrupted
+            and (self.last_eval_iteration != self.iteration or not self._last_pass_full)
+        ):
             # The final policy's numbers over every clip, not a stale or sampled pass. It leaves the
             # sampling weights alone, so that a run cut into segments samples exactly the episodes
             # of an uncut one.

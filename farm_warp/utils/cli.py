@@ -59,6 +59,23 @@ def positive_float(text: str) -> float:
     return value
 
 
+def open_fraction(text: str) -> float:
+    value = positive_float(text)
+    if value >= 1:
+        raise argparse.ArgumentTypeError(f"must lie in (0, 1), got {text}")
+    return value
+
+
+MAX_PLAYBACK_SPEED = 3.0  # twice FARM's fastest training speed (1.5x); faster, a clip lasts a few policy steps
+
+
+def playback_speed(text: str) -> float:
+    value = positive_float(text)
+    if value > MAX_PLAYBACK_SPEED:
+        raise argparse.ArgumentTypeError(f"must lie in (0, {MAX_PLAYBACK_SPEED:g}], got {text}")
+    return value
+
+
 def fraction(text: str) -> float:
     value = positive_float(text)
     if value > 1:
@@ -107,6 +124,14 @@ def command_main(
     except errors as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader went away (`| head`): stop quietly, as a Unix tool does
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit's flush
+        return 1
+    except KeyboardInterrupt:
+        print("\ninterrupted (Ctrl-C)", file=sys.stderr)
+        return 130
 
 
 def plugins_refused() -> bool:
