@@ -23,7 +23,7 @@ import numpy as np
 
 from farm_warp.motion.formats import formats_help, motion_sources
 from farm_warp.utils.cli import Parser, add_physics_flag, command_main, open_fraction, positive_float
-from farm_warp.utils.names import listed, unknown
+from farm_warp.utils.names import count, listed, unknown
 
 
 def cmd_import(args) -> int:
@@ -45,7 +45,7 @@ def cmd_import(args) -> int:
             continue
         if p.is_file() and MotionLibrary.is_library_file(p):  # a library written here: its clips as they are
             libraries.append(MotionLibrary.load(p))
-            print(f"  ok    {p}  (a motion library: {libraries[-1].num_clips} clips)")
+            print(f"  ok    {p}  (a motion library: {count(libraries[-1].num_clips, 'clip')})")
             continue
         label = p.name if p.is_dir() else p.parent.name  # each folder given (or a file's folder) is one dataset
         files += [(f, label) for f in find_motion_files(p)]
@@ -74,8 +74,9 @@ def cmd_import(args) -> int:
         library = drop_implausible(library, args)
     library.save(args.out, compact=args.compact)
     total = library.durations.sum()
-    skipped = f"; {len(report.skipped)} of {len(files)} files skipped" if files else ""
-    print(f"wrote {args.out}: {library.num_clips} clips, {library.num_frames} frames ({total / 60:.1f} min){skipped}")
+    skipped = f"; {len(report.skipped)} of {count(len(files), 'file')} skipped" if files else ""
+    size = f"{count(library.num_clips, 'clip')}, {count(library.num_frames, 'frame')} ({total / 60:.1f} min)"
+    print(f"wrote {args.out}: {size}{skipped}")
     return 0
 
 
@@ -107,7 +108,7 @@ def cmd_inspect(args) -> int:
 
     library = load_motions([args.motions], progress=not args.quiet)
     print(
-        f"{library.num_clips} clips, {library.num_frames} frames, {library.durations.sum():.1f} s; "
+        f"{count(library.num_clips, 'clip')}, {count(library.num_frames, 'frame')}, {library.durations.sum():.1f} s; "
         f"datasets: {', '.join(library.datasets)}"
     )
     w = max(16, *(len(d) for d in library.datasets))

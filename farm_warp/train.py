@@ -29,7 +29,7 @@ from farm_warp.utils.cli import (
     positive_float,
     positive_int,
 )
-from farm_warp.utils.names import listed
+from farm_warp.utils.names import count, listed
 from farm_warp.utils.progress import announce_build
 
 VARIANTS = MoEVariant.__args__  # type: ignore[attr-defined]
@@ -356,7 +356,7 @@ def run(args, dist, device: str | None) -> int:
         print(
             f"{cfg.stage} training: preset {cfg.preset}, {cfg.env.num_envs} envs on {device}{ranks}, "
             f"physics {engine_phrase(cfg.env.sim.physics, device)}, "
-            f"{motions.num_clips} clips{held}, {cfg.iterations} iterations -> {out}"
+            f"{count(motions.num_clips, 'clip')}{held}, {count(cfg.iterations, 'iteration')} -> {out}"
             + (f"; {threads}" if device == "cpu" else ""),
             file=sys.stderr,
         )

@@ -14,6 +14,11 @@ def listed(names: Sequence[str], limit: int = 12) -> str:
     return shown if len(names) <= limit else f"{shown}, ... ({len(names) - limit} more, {len(names)} in all)"
 
 
+def count(n: int, noun: str) -> str:
+    """``n`` and the noun, plural unless one: "1 clip", "3 clips"."""
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+
+
 def closest(name: str, valid: Sequence[str], count: int = 3) -> list[str]:
     return difflib.get_close_matches(name, list(valid), n=count, cutoff=0.6)
 
