@@ -80,6 +80,28 @@ def test_import_cli_skips_bad_files_reports_them_and_writes_the_rest(tmp_path, a
     assert not (tmp_path / "none.npz").exists()
 
 
+def test_import_merges_the_libraries_it_wrote(tmp_path, asap_dir, capsys):
+    """Libraries imported apart merge into one, their clips and datasets as they are; one inside a
+    folder is skipped, saying what it is."""
+    asap, embedded = tmp_path / "asap.npz", tmp_path / "embedded.npz"
+    assert data_cli.main(["import", str(asap_dir), "--out", str(asap), "--quiet", "--compact"]) == 0
+    assert data_cli.main(["import", "embedded", "--out", str(embedded), "--quiet"]) == 0
+    folder = tmp_path / "more"
+    folder.mkdir()
+    (folder / "inside.npz").write_bytes(embedded.read_bytes())
+    capsys.readouterr()
+    both = tmp_path / "both.npz"
+    assert data_cli.main(["import", str(asap), str(embedded), str(folder), "--out", str(both), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "inside.npz: a farm_warp motion library, not an AMASS file: name it on its own" in out
+    merged, parts = MotionLibrary.load(both), [MotionLibrary.load(asap), MotionLibrary.load(embedded)]
+    assert merged.names == parts[0].names + parts[1].names
+    assert [c.dataset for c in merged.clips] == [c.dataset for p in parts for c in p.clips]
+    np.testing.assert_array_equal(
+        merged.frames["joint_q"].numpy(), np.concatenate([p.frames["joint_q"].numpy() for p in parts])
+    )
+
+
 def test_plausibility_check_and_drop_from_the_cli(tmp_path, asap_dir, capsys):
     """jump_forward level 1 and 4: the PD replay keeps level 1 in every window it plays to the
     end, and loses level 4 once, 0.37 s into its third second (measured on the 2-core CPU): a
