@@ -188,6 +188,7 @@ class Trainer:
             return
         last, started, stop_after_s = self._end
         limit = self.cfg.time_limit_min
+        interrupted = self._interrupt_requested()  # a collective under torchrun: every rank, every iteration
         if self.target_reached:
             self.stop_reason = f"target success {self.cfg.evaluation.target_success:g} reached"
         elif limit is not None and self.train_seconds >= 60.0 * limit:
@@ -195,7 +196,7 @@ class Trainer:
         elif stop_after_s is not None and time.perf_counter() - started >= stop_after_s:
             self.stop_reason = f"stopped after {stop_after_s / 60:.1f} min (resume to continue)"
             self.resumable_stop = True
-        elif self._interrupt_requested():
+        elif interrupted:
             self.stop_reason = "interrupted by Ctrl-C (resume to continue)"
             self.resumable_stop = self.interrupted = True
 
