@@ -134,6 +134,8 @@ def cmd_split(args) -> int:
 
     if not str(args.out).endswith(".json"):
         raise ValueError(f"--out {args.out}: a split file must end in .json")
+    if Path(args.out).exists():  # runs record their split file by name: replacing it changes theirs
+        raise ValueError(f"--out {args.out}: the file exists; give another name (or delete it)")
     library = load_motions(args.motions, progress=not args.quiet)
     bands = clip_bands(library)
     split = make_split(bands, {c.name: c.dataset for c in library.clips}, args.validation, args.seed)
@@ -272,7 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="a train / validation split of a motion source for train --split and evaluate --split",
         description="Draws a split stratified by dataset and dynamic band (a mean joint speed above "
         "1.25 m/s is high-dynamic): of every such group of two clips or more, about --validation of "
-        "them (at least one) are held out. Clips are held out one by one: takes of one performer or "
+        "them (at least one, and never all) are held out. Clips are held out one by one: takes of one performer or "
         "one motion may fall on both sides; list them yourself for a stricter split (the file format: "
         "farm_warp/motion/splits.py).",
     )

@@ -522,7 +522,7 @@ def start_config(args, start, device: str):
         preset = args.preset or default or ("fast" if device.startswith("cuda") else "small")
         envs = args.num_envs
         if envs is None and default is not None and args.preset is None:  # the base's preset
-            envs = cpu_scale_envs(args, make_config(args.stage, preset).env.num_envs, device)
+            envs = cpu_scale_envs(args, make_config(args.stage, preset).env.num_envs, device, f"the {preset} preset's")
         cfg = make_config(
             args.stage,
             preset,
@@ -543,10 +543,10 @@ def start_config(args, start, device: str):
     return cfg
 
 
-def cpu_scale_envs(args, envs: int, device: str) -> int | None:
-    """The env count a run takes from a checkpoint (--init-from; FARM: its base's preset) on a CPU
-    when no flag names one: the CPU preset's (16), where the checkpoint's GPU count (4096) would
-    fill the memory of a small machine; None to keep ``envs``."""
+def cpu_scale_envs(args, envs: int, device: str, source: str = "the checkpoint's") -> int | None:
+    """The env count of a run whose config comes from a checkpoint (--init-from; FARM: its base's
+    preset) on a CPU when no flag names one: the CPU preset's (16) where ``source`` has more (a
+    GPU run's 4096 would fill a small machine's memory); None to keep ``envs``."""
     from farm_warp.training.presets import make_config
 
     if device.startswith("cuda") or args.num_envs or args.preset:
@@ -554,17 +554,17 @@ def cpu_scale_envs(args, envs: int, device: str) -> int | None:
     small = make_config(args.stage, "small").env.num_envs
     if envs <= small:
         return None
-    print(f"on {device}: {small} envs, not the checkpoint's {envs} (--num-envs N to choose)", file=sys.stderr)
+    print(f"on {device}: {small} envs, not {source} {envs} (--num-envs N to choose)", file=sys.stderr)
     return small
 
 
 def refuse_existing_run(out: Path) -> None:
     """A new run writes its own checkpoints, progress.csv and TensorBoard logs: into a folder that
-    holds another run's, it would replace the one and mix the others."""
-    held = [name for name in ("checkpoints/latest.pt", "progress.csv") if (out / name).exists()]
-    if held:
+    holds another run's checkpoint it would replace it. (Logs alone, of a run that died before its
+    first save, are replaced: there is nothing to resume.)"""
+    if (out / "checkpoints" / "latest.pt").exists():
         raise ValueError(
-            f"--out {out} already holds a run ({', '.join(held)}): --resume {out} continues it; "
+            f"--out {out} already holds a run (checkpoints/latest.pt): --resume {out} continues it; "
             "give another --out for a new run (or delete that folder)"
         )
 
@@ -604,7 +604,8 @@ def run_motions(args, specs, start, device: str, progress: bool):
         )
     names = [m["name"] for m in resume.get("motion_manifest", [])]
     held_out = [m["name"] for m in resume.get("validation_manifest", [])]
-    absent = [n for n in names + held_out if n not in set(motions.names)]
+    known = set(motions.names)
+    absent = [n for n in names + held_out if n not in known]
     if absent:
         saved = " ".join(resume.get("motion_specs") or ["embedded"])
         raise ValueError(

@@ -97,9 +97,10 @@ def test_export_cli_weights_and_onnx(embedded_library, tmp_path, capsys):
             export_cli.main(["--checkpoint", str(run), flag, str(tmp_path / name)])
         assert f"{flag} {tmp_path / name}: the file name must end in" in capsys.readouterr().err
     with pytest.raises(CheckpointError, match="weights only"):
-        Trainer(
-            cfg, embedded_library.select(["walk"]), "cpu", tmp_path / "again", start=Start.resume(small), progress=False
-        )
+        Start.resume(small)  # refused before a run builds anything
+    with pytest.raises(CheckpointError, match="weights only"):  # and by the Trainer, however it is started
+        walk = embedded_library.select(["walk"])
+        Trainer(cfg, walk, "cpu", tmp_path / "again", start=Start("resume", small), progress=False)
 
     # the critic kept apart: two files that load as the one policy, and never one without the other
     apart = tmp_path / "apart" / "w.pt"

@@ -100,6 +100,9 @@ def test_import_merges_the_libraries_it_wrote(tmp_path, asap_dir, capsys):
     np.testing.assert_array_equal(
         merged.frames["joint_q"].numpy(), np.concatenate([p.frames["joint_q"].numpy() for p in parts])
     )
+    # the same clips twice would sit on both sides of a split: refused, naming the dataset
+    assert data_cli.main(["import", str(embedded), "embedded", "--out", str(tmp_path / "twice.npz"), "--quiet"]) == 2
+    assert "clip 'walk' comes twice from dataset 'deepmimic'" in capsys.readouterr().err
 
 
 def test_plausibility_check_and_drop_from_the_cli(tmp_path, asap_dir, capsys):

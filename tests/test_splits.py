@@ -134,3 +134,9 @@ def test_a_user_splits_their_own_motions_by_dataset_and_dynamic_band(embedded_li
     assert train.names == split.train
     assert data_cli.main(["split", "embedded", "--out", str(tmp_path / "s.txt")]) == 2
     assert "a split file must end in .json" in capsys.readouterr().err
+    assert data_cli.main(["split", "embedded", "--out", str(path), "--seed", "1"]) == 2  # runs name it
+    assert "the file exists" in capsys.readouterr().err and read_split(path) == split
+    families, datasets = corpus()  # however large the share, every group keeps a clip in training
+    greedy = make_split(families, datasets, validation_share=0.97)
+    for group in ("walk_", "spin_", "b_walk_"):
+        assert any(n.startswith(group) for n in greedy.train) and any(n.startswith(group) for n in greedy.validation)

@@ -524,12 +524,27 @@ def test_ctrl_c_ends_a_run_after_its_iteration_with_a_checkpoint_that_resumes(tm
     assert f"--resume {run}" in out and signal.getsignal(signal.SIGINT) is before
     assert load_checkpoint(run)["iteration"] == 3
     assert [r["iteration"] for r in csv.DictReader(open(run / "progress.csv"))][-1] == "3"
-    monkeypatch.setattr(Trainer, "rollout", rollout)
     # a new run into the same folder would replace its checkpoints and mix its logs
     assert train_cli.main(["--iterations", "2", "--out", str(run), *common]) == 2
     assert f"--out {run} already holds a run" in capsys.readouterr().err
+
+    # Ctrl-C in the last iteration: the run ends as it would have, with its final evaluation
+    def last(self):
+        if self.iteration == 5:
+            os.kill(os.getpid(), signal.SIGINT)
+        return rollout(self)
+
+    monkeypatch.setattr(Trainer, "rollout", last)
     assert train_cli.main(["--resume", str(run), "--quiet"]) == 0
-    assert load_checkpoint(run)["iteration"] == 6
+    out = capsys.readouterr().out
+    assert load_checkpoint(run)["iteration"] == 6 and "done (iteration 6)" in out
+    assert "interrupted" not in out and "# continue training" not in out
+    # logs of a run that died before its first checkpoint hold nothing to resume: a new run replaces them
+    died = tmp_path / "died"
+    died.mkdir()
+    (died / "progress.csv").write_text("iteration\n0\n")
+    monkeypatch.setattr(Trainer, "rollout", rollout)
+    assert train_cli.main(["--iterations", "1", "--out", str(died), *common]) == 0
 
 
 def test_init_from_a_weights_file_starts_a_new_run_where_the_policy_left_off(tmp_path, capsys):
@@ -742,11 +757,14 @@ def test_a_run_from_a_gpu_checkpoint_on_a_cpu_takes_the_cpu_s_env_count(capsys):
     """FARM from a base of the `fast` preset (4096 envs) on a CPU, or --init-from it: 16 envs, said
     in a line, unless --num-envs (or --preset) names them; on a GPU the preset's count."""
     base = str(Path(__file__).resolve().parents[1] / "checkpoints" / "base_fast.pt")
-    for argv in (["--stage", "farm", "--base-checkpoint", base], ["--init-from", base]):
+    for argv, source in (
+        (["--stage", "farm", "--base-checkpoint", base], "the fast preset's"),
+        (["--init-from", base], "the checkpoint's"),
+    ):
         args = train_cli.parse_args(argv)
         start = train_cli.resolve_start(args)
         assert train_cli.start_config(args, start, "cpu").env.num_envs == 16
-        assert "on cpu: 16 envs, not the checkpoint's 4096 (--num-envs N to choose)" in capsys.readouterr().err
+        assert f"on cpu: 16 envs, not {source} 4096 (--num-envs N to choose)" in capsys.readouterr().err
         assert train_cli.start_config(args, start, "cuda").env.num_envs == 4096
         chosen = train_cli.parse_args([*argv, "--num-envs", "64"])
         assert train_cli.start_config(chosen, start, "cpu").env.num_envs == 64

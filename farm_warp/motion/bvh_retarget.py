@@ -102,7 +102,7 @@ JOINT_GROUPS = {
         ("wrists", "Wrist"),
     )
 }
-MAX_HUMAN_SPEED = 12.0  # m/s; a root faster than this between two source frames is a glitch
+MAX_HUMAN_SPEED = 12.0  # m/s; a root, or joints on average, faster than this between two source frames: a glitch
 LEADING_GLITCH_FRAMES = 5  # how far into a file a glitch is cut away rather than refused
 
 

@@ -50,7 +50,8 @@ def select_clips(
     and, apart, its validation clips."""
     names = clip_names(clips) if clips else None
     if names is not None:
-        absent = [n for n in names if n not in set(motions.names)]
+        known = set(motions.names)
+        absent = [n for n in names if n not in known]
         if absent:
             raise ValueError(f"--clips: {unknown_names('clips', absent, motions.names, 'in the motions')}")
     validation = None

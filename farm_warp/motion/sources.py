@@ -144,11 +144,16 @@ def load_motions(specs: list[str] | None, device: str = "cpu", progress: bool = 
 def combine(libraries: list[MotionLibrary], device: str) -> MotionLibrary:
     """One library of several; a clip name seen in an earlier source is qualified by its dataset."""
     library = libraries[0] if len(libraries) == 1 else MotionLibrary.concat(libraries, device=device)
-    seen: set[str] = set()
+    seen: dict[str, str] = {}  # clip name -> its dataset
     for clip in library.clips:
+        if seen.get(clip.name) == clip.dataset:  # the same source twice, or two sources of one name
+            raise ValueError(
+                f"clip {clip.name!r} comes twice from dataset {clip.dataset!r}: a motion source given "
+                "twice? (sources of the same name: import one with --dataset)"
+            )
         if clip.name in seen:
             clip.name = f"{clip.dataset}/{clip.name}"
         if clip.name in seen:
             raise ValueError(f"clip {clip.name!r} appears twice in the same dataset")
-        seen.add(clip.name)
+        seen[clip.name] = clip.dataset
     return library

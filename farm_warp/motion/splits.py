@@ -89,7 +89,7 @@ def make_split(
     """A split stratified by (dataset, family): ``families`` and ``datasets`` map clip names to
     their family and dataset. Families in ``pooled`` are stratified across datasets (rare ones,
     e.g. a flip in each of two sources, then still reach both lists). A group of one clip stays
-    in training."""
+    in training; a larger one keeps at least one clip there."""
     if not 0 < validation_share < 1:
         raise ValueError(f"validation_share must lie in (0, 1), got {validation_share}")
     groups: dict[tuple[str, str], list[str]] = {}
@@ -102,6 +102,7 @@ def make_split(
         names = list(groups[key])
         rng.shuffle(names)
         k = 0 if len(names) < 2 else max(1, math.floor(validation_share * len(names) + 0.5))
+        k = min(k, len(names) - 1)  # a group keeps one clip in training, however large the share
         validation += sorted(names[:k])
         train += sorted(names[k:])
     return Split(sorted(train), sorted(validation), dict(sorted(families.items())))

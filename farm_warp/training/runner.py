@@ -183,29 +183,36 @@ class Trainer:
         return due
 
     def _check_stop(self) -> None:
-        """Inside train(): set ``stop_reason`` when this iteration is the last one."""
+        """Inside train(): set ``stop_reason`` when this iteration is the last one. Under torchrun the
+        clock rules and Ctrl-C are rank 0's decisions: each rank's clock differs a little, and ranks
+        that stopped on different iterations would wait for each other forever."""
         if self._end is None:
             return
         last, started, stop_after_s = self._end
         limit = self.cfg.time_limit_min
-        interrupted = self._interrupt_requested()  # a collective under torchrun: every rank, every iteration
+        time_up, stop_after, asked = self._shared_flags(
+            limit is not None and self.train_seconds >= 60.0 * limit,
+            stop_after_s is not None and time.perf_counter() - started >= stop_after_s,
+            self._interrupt is not None and self._interrupt.is_set(),
+        )
+        ending = self.iteration >= last  # the run's own end: nothing is left to resume
         if self.target_reached:
             self.stop_reason = f"target success {self.cfg.evaluation.target_success:g} reached"
-        elif limit is not None and self.train_seconds >= 60.0 * limit:
+        elif time_up:
             self.stop_reason = f"time limit of {limit:g} min reached"
-        elif stop_after_s is not None and time.perf_counter() - started >= stop_after_s:
+        elif stop_after and not ending:
             self.stop_reason = f"stopped after {stop_after_s / 60:.1f} min (resume to continue)"
             self.resumable_stop = True
-        elif interrupted:
+        elif asked and not ending:
             self.stop_reason = "interrupted by Ctrl-C (resume to continue)"
             self.resumable_stop = self.interrupted = True
 
-    def _interrupt_requested(self) -> bool:
-        """Whether Ctrl-C asked the run to stop (rank 0's, for every rank: they stop together)."""
-        asked = self._interrupt is not None and self._interrupt.is_set()
-        if self.dist.enabled:
-            asked = bool(self.dist.from_main({"stop": torch.tensor(float(asked), device=self.device)})["stop"] > 0)
-        return asked
+    def _shared_flags(self, *flags: bool) -> list[bool]:
+        """``flags`` as rank 0 has them, on every rank (a collective under torchrun, every iteration)."""
+        if not self.dist.enabled:
+            return list(flags)
+        values = torch.tensor([float(f) for f in flags], device=self.device)
+        return [v > 0 for v in self.dist.from_main({"flags": values})["flags"].tolist()]
 
     def _postfix(self, values: dict[str, float]) -> dict[str, str]:
         post = {"env-steps/s": f"{values['perf/env_steps_per_s']:.0f}", "reward": f"{values['train/reward']:.3f}"}

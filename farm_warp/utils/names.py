@@ -19,8 +19,8 @@ def count(n: int, noun: str) -> str:
     return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
 
 
-def closest(name: str, valid: Sequence[str], count: int = 3) -> list[str]:
-    return difflib.get_close_matches(name, list(valid), n=count, cutoff=0.6)
+def closest(name: str, valid: Sequence[str], n: int = 3) -> list[str]:
+    return difflib.get_close_matches(name, list(valid), n=n, cutoff=0.6)
 
 
 def unknown(kind: str, names: Sequence[str], valid: Sequence[str], where: str = "") -> str:
