@@ -145,11 +145,12 @@ def cmd_split(args) -> int:
         )
     write_split(split, args.out, motions=args.motions, seed=args.seed, stratified_by="dataset and dynamic band")
     print(f"wrote {args.out}: {len(split.train)} training and {len(split.validation)} validation clips")
-    for dataset in library.datasets:
-        for band in sorted({bands[c.name] for c in library.clips if c.dataset == dataset}):
-            names = [c.name for c in library.clips if c.dataset == dataset and bands[c.name] == band]
-            held = sum(n in set(split.validation) for n in names)
-            print(f"  {dataset}, {band}: {len(names) - held} train, {held} validation")
+    held_out = set(split.validation)
+    counts: dict[tuple[str, str], list[int]] = {}  # (dataset, band) -> [train, validation]
+    for c in library.clips:
+        counts.setdefault((c.dataset, bands[c.name]), [0, 0])[c.name in held_out] += 1
+    for (dataset, band), (train, held) in sorted(counts.items()):
+        print(f"  {dataset}, {band}: {train} train, {held} validation")
     return 0
 
 

@@ -511,22 +511,18 @@ def start_config(args, start, device: str):
                 set_seed(cfg, args.seed)
             if args.bf16:
                 cfg.ppo.bf16 = True
-            envs = args.num_envs or cpu_scale_envs(args, cfg.env.num_envs, device)
-            if envs:  # new episodes anyway: any count, same minibatch size
-                set_num_envs(cfg, envs)
+            if args.num_envs:  # new episodes anyway: any count, same minibatch size
+                set_num_envs(cfg, args.num_envs)
         if args.iterations:
             cfg.iterations = args.iterations
     else:
         base_cfg = checkpoint_config(start.checkpoint) if start is not None else None  # FARM's base
         default = base_cfg.preset if base_cfg is not None and base_cfg.preset in PRESETS else None
         preset = args.preset or default or ("fast" if device.startswith("cuda") else "small")
-        envs = args.num_envs
-        if envs is None and default is not None and args.preset is None:  # the base's preset
-            envs = cpu_scale_envs(args, make_config(args.stage, preset).env.num_envs, device, f"the {preset} preset's")
         cfg = make_config(
             args.stage,
             preset,
-            num_envs=envs,
+            num_envs=args.num_envs,
             iterations=args.iterations,
             seed=args.seed,
             variant=args.variant,
@@ -540,22 +536,24 @@ def start_config(args, start, device: str):
             "--base-checkpoint is the base policy of --stage mine and farm; a base run starts "
             "from a policy with --init-from"
         )
+    if start is not None and start.mode != "resume":  # a new run, in a checkpoint's config or its preset
+        source = "the checkpoint's" if start.mode == "init" else f"the {cfg.preset} preset's"
+        envs = cpu_scale_envs(args, cfg.env.num_envs, device, source)
+        if envs:
+            set_num_envs(cfg, envs)  # the minibatches keep their size, as the preset's own count would
     return cfg
 
 
-def cpu_scale_envs(args, envs: int, device: str, source: str = "the checkpoint's") -> int | None:
-    """The env count of a run whose config comes from a checkpoint (--init-from; FARM: its base's
-    preset) on a CPU when no flag names one: the CPU preset's (16) where ``source`` has more (a
-    GPU run's 4096 would fill a small machine's memory); None to keep ``envs``."""
-    from farm_warp.training.presets import make_config
+def cpu_scale_envs(args, envs: int, device: str, source: str) -> int | None:
+    """The env count of a new run whose config comes from a checkpoint (--init-from; FARM: its base's
+    preset) on a CPU when no flag names one: the CPU preset's where ``source`` has more (a GPU run's
+    4096 would fill a small machine's memory); None to keep ``envs``."""
+    from farm_warp.training.presets import SMALL_ENVS
 
-    if device.startswith("cuda") or args.num_envs or args.preset:
+    if device.startswith("cuda") or args.num_envs or args.preset or envs <= SMALL_ENVS:
         return None
-    small = make_config(args.stage, "small").env.num_envs
-    if envs <= small:
-        return None
-    print(f"on {device}: {small} envs, not {source} {envs} (--num-envs N to choose)", file=sys.stderr)
-    return small
+    print(f"on {device}: {SMALL_ENVS} envs, not {source} {envs} (--num-envs N to choose)", file=sys.stderr)
+    return SMALL_ENVS
 
 
 def refuse_existing_run(out: Path) -> None:

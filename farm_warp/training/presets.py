@@ -155,10 +155,13 @@ def wide(stage: Stage, num_envs: int | None = None, terrain: TerrainKind = "flat
     return cfg
 
 
+SMALL_ENVS = 16  # the CPU preset's envs: a few minutes on two cores
+
+
 def small(stage: Stage, num_envs: int | None = None, terrain: TerrainKind = "flat") -> TrainConfig:
     """``fast`` at CPU scale: 16 envs, a 64-d two-layer policy, four epochs of four minibatches,
     50 iterations: a few minutes on two cores."""
-    cfg = fast(stage, num_envs or 16, terrain)
+    cfg = fast(stage, num_envs or SMALL_ENVS, terrain)
     cfg.preset, cfg.iterations, cfg.checkpoint_every = "small", 50, 25
     cfg.policy = dataclasses.replace(
         cfg.policy,
