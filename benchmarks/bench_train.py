@@ -214,7 +214,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--moe-execution",
         nargs="*",
-        choices=("gather", "dense"),
+        choices=("gather", "dense", "stacked"),
         default=None,
         help="how FARM's experts run (policy/config.py; default: both on GPU, gather on CPU)",
     )

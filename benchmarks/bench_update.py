@@ -217,9 +217,12 @@ def parse_recipe(text: str) -> tuple[int, int] | None:
     return epochs, minibatches
 
 
-def case_config(args, preset: str, envs: int, stage: str, precision: str, recipe, compiled: bool) -> TrainConfig:
+def case_config(
+    preset: str, envs: int, stage: str, execution: str | None, precision: str, recipe, compiled: bool
+) -> TrainConfig:
     cfg = make_config(stage, preset, num_envs=envs, bf16=precision == "bf16")
-    cfg.policy.moe.execution = args.moe_execution
+    if execution is not None:
+        cfg.policy.moe.execution = execution
     cfg.ppo.compile = compiled
     if recipe is not None:
         cfg.ppo.epochs, cfg.ppo.minibatches = recipe
@@ -249,7 +252,13 @@ def main(argv: list[str] | None = None) -> None:
         help="default: fp32 and bf16 on CUDA, fp32 on the CPU (bf16 autocasts on CUDA only)",
     )
     parser.add_argument("--compile", nargs="*", default=["eager"], choices=["eager", "compiled"])
-    parser.add_argument("--moe-execution", default="dense", choices=["dense", "gather"])
+    parser.add_argument(
+        "--moe-execution",
+        nargs="+",
+        default=["dense"],
+        choices=["dense", "stacked", "gather"],
+        help="how FARM's experts run (policy/config.py), one FARM case each (default: dense)",
+    )
     parser.add_argument(
         "--repeats", type=int, default=1, help="timed updates per case (after a warm-up of up to two gradient steps)"
     )
@@ -284,20 +293,22 @@ def main(argv: list[str] | None = None) -> None:
         "device": str(device),
         "device_name": device_name(str(device)),
         "torch": torch.__version__,
-        "moe_execution": args.moe_execution,
         "repeats": args.repeats,
     }
+    cases = [("base", None)] if "base" in args.policies else []
+    cases += [("farm", execution) for execution in args.moe_execution] if "farm" in args.policies else []
     for preset in args.preset:
         for envs in args.envs:
             for (recipe_text, recipe), compiled in ((r, c == "compiled") for r in recipes for c in args.compile):
-                for stage in args.policies:
+                for stage, execution in cases:
                     for precision in args.precisions:
-                        cfg = case_config(args, preset, envs, stage, precision, recipe, compiled)
+                        cfg = case_config(preset, envs, stage, execution, precision, recipe, compiled)
                         record = {
                             **common,
                             "preset": preset,
                             "envs": envs,
                             "policy": stage,
+                            "moe_execution": execution,
                             "precision": precision,
                             "compiled": compiled,
                             "recipe": recipe_text,
@@ -308,9 +319,9 @@ def main(argv: list[str] | None = None) -> None:
                         emit(record)
                         release(device)
             if args.sweep:
-                for stage in args.policies:
+                for stage, execution in cases:
                     for precision in args.precisions:
-                        cfg = case_config(args, preset, envs, stage, precision, None, False)
+                        cfg = case_config(preset, envs, stage, execution, precision, None, False)
                         for line in measure_step_sizes(cfg, device, args):
                             emit(
                                 {
@@ -319,6 +330,7 @@ def main(argv: list[str] | None = None) -> None:
                                     "preset": preset,
                                     "envs": envs,
                                     "policy": stage,
+                                    "moe_execution": execution,
                                     "precision": precision,
                                     **line,
                                 }

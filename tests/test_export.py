@@ -30,12 +30,14 @@ def _obs(n, seed):
     return {k: torch.randn(n, *s, generator=g) * 2 + 0.5 for k, s in SHAPES.items()}
 
 
-def _trained_looking(moe: bool) -> ActorCritic:
+def _trained_looking(moe: bool, execution: str = "dense") -> ActorCritic:
     """A policy whose normalisers and experts are not at their initial values (those would hide
     a normalisation left out, or experts that never run)."""
     torch.manual_seed(0)
     cfg = PRESETS["small"]("base").policy
-    policy = ActorCritic(dataclasses.replace(cfg, kind="residual_moe") if moe else cfg, SHAPES, 69).eval()
+    if moe:
+        cfg = dataclasses.replace(cfg, kind="residual_moe", moe=dataclasses.replace(cfg.moe, execution=execution))
+    policy = ActorCritic(cfg, SHAPES, 69).eval()
     policy.update_normalizers(_obs(64, 1))
     if moe:
         with torch.no_grad():
@@ -51,9 +53,11 @@ def _run_onnx(path, obs):
     return session.run(None, {k: v.numpy() for k, v in obs.items()})
 
 
-@pytest.mark.parametrize("moe", [False, True], ids=["base", "farm"])
-def test_onnx_actor_matches_torch_deterministic_actions(tmp_path, moe):
-    policy = _trained_looking(moe)
+@pytest.mark.parametrize(
+    "moe, execution", [(False, "dense"), (True, "dense"), (True, "stacked")], ids=["base", "farm", "farm-stacked"]
+)
+def test_onnx_actor_matches_torch_deterministic_actions(tmp_path, moe, execution):
+    policy = _trained_looking(moe, execution)
     path = export_onnx(policy, tmp_path / "policy.onnx", {"note": "test"})
     for n, seed in ((3, 2), (17, 3)):  # the batch dimension is dynamic
         obs = _obs(n, seed)

@@ -86,8 +86,8 @@ def test_dynamic_expert_assignment_masks_and_weights():
 
 
 @pytest.mark.parametrize("variant", ["res_moe", "top1", "top2"])
-def test_gather_and_dense_experts_agree_in_actions_and_gradients(variant):
-    """The two MoE executions (policy/config.py) are the same function: equal actions and equal
+def test_the_moe_executions_agree_in_actions_and_gradients(variant):
+    """The three MoE executions (policy/config.py) are the same function: equal actions and equal
     gradients of every trained parameter, with trained (non-zero) expert projections and a
     router that sends rows to every expert count."""
     _, moe = _pair(variant=variant)
@@ -97,19 +97,20 @@ def test_gather_and_dense_experts_agree_in_actions_and_gradients(variant):
     torch.nn.init.normal_(moe.actor.router[-1].weight, std=1.0)
     obs = moe.normalize(_obs(96, seed=3))
     results = []
-    for dense in (False, True):
+    for execution in ("gather", "dense", "stacked"):
         moe.zero_grad(set_to_none=True)
-        mean, aux = moe.actor(obs, dense=dense)
+        mean, aux = moe.actor(obs, execution=execution)
         (mean.square().sum() + aux["router_logits"].sum()).backward()
         grads = {n: p.grad.clone() for n, p in moe.actor.named_parameters() if p.requires_grad}
         results.append((mean.detach(), aux["active_experts"], grads))
-    (m_gather, k_gather, g_gather), (m_dense, k_dense, g_dense) = results
+    (m_gather, k_gather, g_gather) = results[0]
     assert len(set(k_gather.tolist())) > 1 or variant == "top2", "the router must mix the expert counts"
-    assert torch.equal(k_gather, k_dense)
-    torch.testing.assert_close(m_dense, m_gather, atol=1e-5, rtol=1e-5)
-    assert set(g_gather) == set(g_dense)
-    for name in g_gather:
-        torch.testing.assert_close(g_dense[name], g_gather[name], atol=1e-5, rtol=1e-4, msg=name)
+    for m, k, g in results[1:]:
+        assert torch.equal(k_gather, k)
+        torch.testing.assert_close(m, m_gather, atol=1e-5, rtol=1e-5)
+        assert set(g_gather) == set(g)
+        for name in g_gather:
+            torch.testing.assert_close(g[name], g_gather[name], atol=1e-5, rtol=1e-4, msg=name)
 
 
 def test_gathered_experts_no_sample_needs_are_not_computed():
@@ -322,11 +323,14 @@ def test_the_moe_s_auxiliary_loss_is_the_weighted_router_loss_and_none_without_s
 @pytest.mark.slow
 def test_compiled_minibatch_loss_matches_eager():
     """PPOConfig.compile runs torch.compile on a minibatch's forward, loss and backward: for the
-    base and the residual MoE, the losses, statistics and every gradient match eager to 1e-5.
-    In float64, so that a difference means a different computation, not another summation order."""
+    base and the residual MoE (its experts dense and stacked), the losses, statistics and every
+    gradient match eager to 1e-5. In float64, so that a difference means a different computation,
+    not another summation order."""
     _, moe = _pair()
+    stacked = copy.deepcopy(moe)
+    stacked.actor.execution = "stacked"
     base = ActorCritic(PRESETS["small"]("base").policy, SHAPES, 69)
-    for policy in (base, moe):
+    for policy in (base, moe, stacked):
         storage = _random_storage(policy, n=32)
         batch, _ = PPO(policy, PPOConfig(minibatches=2), torch.Generator()).prepare(storage, torch.zeros(32))
         frozen, *rest = PPO.minibatch(batch, torch.arange(16))

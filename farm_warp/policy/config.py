@@ -17,9 +17,11 @@ MoEVariant = Literal["res_moe", "fa_only", "no_sar", "top1", "top2", "full_moe"]
 # How the experts run (the same actions and gradients either way, tests/test_policy.py):
 #   dense   every expert on every row, inactive rows weighted 0: static shapes, no host syncs
 #           (CUDA graphs, ONNX); the default, the faster on a GPU (docs/benchmarks.md)
+#   stacked as dense, with the experts side by side in the same kernels: one GEMM per weight of
+#           a layer for all experts (batched over them), one attention call, one layer norm
 #   gather  each expert on the rows assigned to it: the least arithmetic, but a host sync per
 #           expert per forward and a new row count every minibatch
-MoEExecution = Literal["gather", "dense"]
+MoEExecution = Literal["gather", "dense", "stacked"]
 
 # The policy kinds PolicyConfig.kind names: an Actor subclass (policy/kinds.py) or "module:Class".
 POLICY_KINDS: dict[str, object] = {}
@@ -85,5 +87,5 @@ class PolicyConfig:
             raise ValueError(f"PolicyConfig.head_init_scale must be >= 0, got {self.head_init_scale}")
         if self.moe.num_experts < 1:
             raise ValueError("MoEConfig.num_experts must be >= 1")
-        if self.moe.execution not in ("gather", "dense"):
-            raise ValueError(f"MoEConfig.execution must be 'gather' or 'dense', got {self.moe.execution!r}")
+        if self.moe.execution not in ("gather", "dense", "stacked"):
+            raise ValueError(f"MoEConfig.execution must be 'gather', 'dense' or 'stacked', got {self.moe.execution!r}")

@@ -12,16 +12,17 @@ tertiles (see :func:`speed_labels`).
 from __future__ import annotations
 
 import copy
+from collections.abc import Iterable, Sequence
 from typing import cast
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from farm_warp.policy.config import MoEConfig, PolicyConfig
+from farm_warp.policy.config import MoEConfig, MoEExecution, PolicyConfig
 from farm_warp.policy.kinds import Actor, ObsShapes
 from farm_warp.policy.layers import mlp
-from farm_warp.policy.tracker import FCTracker
+from farm_warp.policy.tracker import EncoderLayer, FCTracker
 
 
 def dea_assignment(p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -86,6 +87,53 @@ class Expert(nn.Module):
         return self.proj(self.transformer(tokens)[:, 0])
 
 
+def _stacked_linear(linears: Sequence[nn.Linear], x: torch.Tensor) -> torch.Tensor:
+    """Expert e's Linear on x[e], for every e at once: x (E, ..., in) -> (E, ..., out).
+
+    Where every expert reads the same input (x expanded over E, the first layer), one GEMM with
+    the weights side by side; else one batched GEMM."""
+    weight = torch.stack([linear.weight for linear in linears])  # (E, out, in)
+    bias = torch.stack([cast(torch.Tensor, linear.bias) for linear in linears])  # (E, out)
+    e, out = bias.shape
+    if x.stride(0) == 0:
+        y = F.linear(x[0], weight.reshape(e * out, -1), bias.reshape(-1)).unflatten(-1, (e, out))
+        return y.movedim(y.dim() - 2, 0)  # a non-negative axis: ONNX's Transpose takes no -2
+    y = torch.baddbmm(bias[:, None], x.reshape(e, -1, x.shape[-1]), weight.transpose(1, 2))
+    return y.reshape(*x.shape[:-1], out)
+
+
+def _stacked_norm(norms: Sequence[nn.LayerNorm], x: torch.Tensor) -> torch.Tensor:
+    """Expert e's LayerNorm on x[e] (E, B, T, D): one normalisation, then each expert's affine."""
+    weight = torch.stack([norm.weight for norm in norms])[:, None, None]
+    bias = torch.stack([norm.bias for norm in norms])[:, None, None]
+    return F.layer_norm(x, norms[0].normalized_shape, eps=norms[0].eps) * weight + bias
+
+
+def _stacked_layer(layers: Sequence[EncoderLayer], x: torch.Tensor) -> torch.Tensor:
+    """EncoderLayer.forward of expert e on x[e] (E, B, T, D), all experts in the same kernels."""
+    e, b, t, d = x.shape
+    heads = layers[0].heads
+    qkv = _stacked_linear([layer.qkv for layer in layers], x)
+    q, k, v = qkv.reshape(e * b, t, 3, heads, d // heads).permute(2, 0, 3, 1, 4)
+    a = F.scaled_dot_product_attention(q, k, v).transpose(1, 2).reshape(e, b, t, d)
+    x = _stacked_norm([layer.norm1 for layer in layers], x + _stacked_linear([layer.out for layer in layers], a))
+    ff0 = [cast(nn.Linear, layer.ff[0]) for layer in layers]
+    ff2 = [cast(nn.Linear, layer.ff[2]) for layer in layers]
+    h = F.relu(_stacked_linear(ff0, x))
+    return _stacked_norm([layer.norm2 for layer in layers], x + _stacked_linear(ff2, h))
+
+
+def stacked_experts(experts: Iterable[nn.Module], tokens: torch.Tensor) -> torch.Tensor:
+    """Every expert on every row, as batched GEMMs over the experts (MoEConfig.execution
+    "stacked"): tokens (B, T, D) -> each expert's output (E, B, D), as ``Expert.forward`` gives it."""
+    chosen = [cast(Expert, expert) for expert in experts]
+    x = tokens.unsqueeze(0).expand(len(chosen), *tokens.shape)
+    stacks = (cast(list[EncoderLayer], list(expert.transformer.layers)) for expert in chosen)
+    for layers in zip(*stacks, strict=True):
+        x = _stacked_layer(layers, x)
+    return _stacked_linear([expert.proj for expert in chosen], x[:, :, 0])
+
+
 class ResidualMoETracker(Actor):
     """FARM's policy (kind "residual_moe"), fine-tuned from a base tracker: the base's
     tokenizer and transformer stay frozen where the variant says so (MoEConfig.freezes_base)."""
@@ -145,27 +193,28 @@ class ResidualMoETracker(Actor):
         return {"tokens": tokens, "z": z}
 
     def forward(
-        self, obs: dict[str, torch.Tensor], frozen: dict | None = None, dense: bool | None = None
+        self, obs: dict[str, torch.Tensor], frozen: dict | None = None, execution: MoEExecution | None = None
     ) -> tuple[torch.Tensor, dict]:
-        """``dense`` (default: ``MoEConfig.execution == "dense"``): every expert runs on every row
-        and inactive ones are weighted 0: the same actions with static shapes (ONNX export,
-        graph capture), at the cost of the skipped work. ``frozen``: ``frozen_features(obs)``,
-        computed earlier."""
-        dense = self.execution == "dense" if dense is None else dense
+        """``execution`` (default ``MoEConfig.execution``, policy/config.py): how the experts run;
+        every one gives the same actions. ``frozen``: ``frozen_features(obs)``, computed earlier."""
+        execution = execution or self.execution
         tokens, z = (frozen["tokens"], frozen["z"]) if frozen else self.base.encode(obs)
         logits = self.router(torch.cat([tokens[:, 0], tokens[:, 1]], dim=-1))
         p = torch.softmax(logits.float(), dim=-1)
         active, weights = self.assign(p)
-        delta = torch.zeros_like(z)
-        for i, expert in enumerate(self.experts):
-            if dense:
-                delta = delta + expert(tokens) * (weights[:, i] * active[:, i].to(weights.dtype))[:, None].to(z.dtype)
-                continue
-            rows = active[:, i].nonzero().flatten()
-            if rows.numel() == 0:
-                continue  # no sample needs this expert: skip its transformer entirely
-            out = expert(tokens[rows]) * weights[rows, i, None].to(z.dtype)
-            delta = delta.index_add(0, rows, out)
+        gates = (weights * active.to(weights.dtype)).to(z.dtype)  # (B, E): 0 where an expert is inactive
+        if execution == "stacked":
+            delta = torch.einsum("ebd,be->bd", stacked_experts(self.experts, tokens), gates)
+        else:
+            delta = torch.zeros_like(z)
+            for i, expert in enumerate(self.experts):
+                if execution == "dense":
+                    delta = delta + expert(tokens) * gates[:, i, None]
+                    continue
+                rows = active[:, i].nonzero().flatten()
+                if rows.numel() == 0:
+                    continue  # no sample needs this expert: skip its transformer entirely
+                delta = delta.index_add(0, rows, expert(tokens[rows]) * gates[rows, i, None])
         mean, aux = self.base.decode(z + delta)
         return mean, {**aux, "router_logits": logits, "active_experts": active.sum(-1)}
 
@@ -182,5 +231,5 @@ class ResidualMoETracker(Actor):
         return aux["active_experts"].long()
 
     def deployed(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, ...]:
-        mean, aux = self(obs, dense=True)
+        mean, aux = self(obs, execution="dense" if self.execution == "gather" else self.execution)
         return mean, aux["active_experts"].long()
