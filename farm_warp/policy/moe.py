@@ -204,7 +204,8 @@ class ResidualMoETracker(Actor):
         active, weights = self.assign(p)
         gates = (weights * active.to(weights.dtype)).to(z.dtype)  # (B, E): 0 where an expert is inactive
         if execution == "stacked":
-            delta = torch.einsum("ebd,be->bd", stacked_experts(self.experts, tokens), gates)
+            # in z's precision, as the dense sum: under autocast an einsum would round the gates to bf16
+            delta = (stacked_experts(self.experts, tokens) * gates.T[:, :, None]).sum(0)
         else:
             delta = torch.zeros_like(z)
             for i, expert in enumerate(self.experts):
