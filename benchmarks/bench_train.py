@@ -216,7 +216,7 @@ def main(argv: list[str] | None = None) -> None:
         nargs="*",
         choices=("gather", "dense", "stacked"),
         default=None,
-        help="how FARM's experts run (policy/config.py; default: both on GPU, gather on CPU)",
+        help="how FARM's experts run (policy/config.py; default: gather and dense on GPU, gather on CPU)",
     )
     parser.add_argument(
         "--recipe",

@@ -85,26 +85,53 @@ def test_dynamic_expert_assignment_masks_and_weights():
     assert active.tolist() == [[True, True]]
 
 
-@pytest.mark.parametrize("variant", ["res_moe", "top1", "top2"])
-def test_the_moe_executions_agree_in_actions_and_gradients(variant):
-    """The three MoE executions (policy/config.py) are the same function: equal actions and equal
-    gradients of every trained parameter, with trained (non-zero) expert projections and a
-    router that sends rows to every expert count."""
-    _, moe = _pair(variant=variant)
-    torch.manual_seed(1)
-    for expert in moe.actor.experts:
-        torch.nn.init.normal_(expert.proj.weight, std=0.05)
+def _distinct_experts(moe: ActorCritic, seed: int = 1) -> None:
+    """Experts that differ from the base and from each other, in their transformers and their
+    projections, so that an expert's output, or one expert's weights used for another's, shows."""
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for expert in moe.actor.experts:
+            for p in expert.transformer.parameters():
+                p.add_(torch.randn(p.shape, generator=g) * 0.05)
+            expert.proj.weight.normal_(0.0, 0.05, generator=g)
+
+
+@pytest.mark.parametrize(
+    "variant, num_experts, rows",
+    [("res_moe", 2, 96), ("top1", 2, 96), ("top2", 2, 96), ("res_moe", 1, 96), ("res_moe", 3, 96), ("res_moe", 2, 1)],
+)
+def test_the_moe_executions_agree_in_actions_and_gradients(variant, num_experts, rows, monkeypatch):
+    """The MoE executions (policy/config.py) are the same function: equal actions and equal
+    gradients of every trained parameter, with experts of their own and a router that sends rows
+    to every expert count; stacked also with its attention split per expert (the large-batch path)."""
+    torch.manual_seed(0)
+    base = ActorCritic(PRESETS["small"]("base").policy, SHAPES, 69)
+    cfg = _moe_config(variant=variant)
+    moe = ActorCritic(dataclasses.replace(cfg, moe=dataclasses.replace(cfg.moe, num_experts=num_experts)), SHAPES, 69)
+    load_base_weights(moe, base.state_dict())
+    _distinct_experts(moe)
     torch.nn.init.normal_(moe.actor.router[-1].weight, std=1.0)
-    obs = moe.normalize(_obs(96, seed=3))
+    if rows == 1:  # a lone row that runs every expert
+        torch.nn.init.constant_(moe.actor.router[-1].bias[-1:], 50.0)
+    obs = moe.normalize(_obs(rows, seed=3))
     results = []
-    for execution in ("gather", "dense", "stacked"):
+    for execution, attention_batch in (("gather", None), ("dense", None), ("stacked", None), ("stacked", rows)):
+        if attention_batch:
+            monkeypatch.setattr("farm_warp.policy.moe.ATTENTION_MAX_BATCH", attention_batch)
         moe.zero_grad(set_to_none=True)
         mean, aux = moe.actor(obs, execution=execution)
         (mean.square().sum() + aux["router_logits"].sum()).backward()
-        grads = {n: p.grad.clone() for n, p in moe.actor.named_parameters() if p.requires_grad}
+        # an expert that no row needs gets no gradient from gather: 0, as dense gives it
+        grads = {
+            n: torch.zeros_like(p) if p.grad is None else p.grad.clone()
+            for n, p in moe.actor.named_parameters()
+            if p.requires_grad
+        }
         results.append((mean.detach(), aux["active_experts"], grads))
     (m_gather, k_gather, g_gather) = results[0]
-    assert len(set(k_gather.tolist())) > 1 or variant == "top2", "the router must mix the expert counts"
+    if rows > 1 and variant != "top2" and num_experts > 1:
+        assert len(set(k_gather.tolist())) > 1, "the router must mix the expert counts"
+    assert (k_gather > 0).any(), "the test needs rows that run experts"
     for m, k, g in results[1:]:
         assert torch.equal(k_gather, k)
         torch.testing.assert_close(m, m_gather, atol=1e-5, rtol=1e-5)
@@ -327,6 +354,7 @@ def test_compiled_minibatch_loss_matches_eager():
     gradient match eager to 1e-5. In float64, so that a difference means a different computation,
     not another summation order."""
     _, moe = _pair()
+    _distinct_experts(moe)  # else every gradient of the experts' transformers is 0
     stacked = copy.deepcopy(moe)
     stacked.actor.execution = "stacked"
     base = ActorCritic(PRESETS["small"]("base").policy, SHAPES, 69)

@@ -21,18 +21,26 @@ def run_blocked(code: str, *args: str) -> subprocess.CompletedProcess:
 
 def test_update_benchmark_runs_without_warp():
     bench = "sys.argv[0] = 'bench_update.py'; runpy.run_path('benchmarks/bench_update.py', run_name='__main__')"
-    out = run_blocked(bench, "--device", "cpu", "--preset", "small", "--envs", "4", "--recipe", "1x2", "--sweep", "32")
+    args = ("--device", "cpu", "--preset", "small", "--envs", "4", "--recipe", "1x2", "--sweep", "32")
+    out = run_blocked(bench, *args, "--moe-execution", "dense", "stacked")
     assert out.returncode == 0, out.stderr[-3000:]
     lines = [json.loads(line) for line in out.stdout.splitlines()]
-    updates = {line["policy"]: line for line in lines if line["bench"] == "update"}
-    assert sorted(updates) == ["base", "farm"]
+    cases = [(line["policy"], line["moe_execution"]) for line in lines if line["bench"] == "update"]
+    assert cases == [("base", None), ("farm", "dense"), ("farm", "stacked")]
+    updates = {
+        line["policy"]: line for line in lines if line["bench"] == "update" and line["moe_execution"] != "stacked"
+    }
     for line in updates.values():
         assert (line["epochs"], line["minibatches"], line["minibatch_size"], line["update_steps"]) == (1, 2, 64, 2)
         assert line["update_s"] > 0 and line["forward_ms_per_env_step"] > 0
     # Two expert transformers beside the frozen base: the MoE update counts more FLOPs.
     assert updates["farm"]["update_tflop"] > updates["base"]["update_tflop"] > 0
     steps = [line for line in lines if line["bench"] == "update_step"]
-    assert [(s["policy"], s["minibatch_size"]) for s in steps] == [("base", 32), ("farm", 32)]
+    assert [(s["policy"], s["moe_execution"], s["minibatch_size"]) for s in steps] == [
+        ("base", None, 32),
+        ("farm", "dense", 32),
+        ("farm", "stacked", 32),
+    ]
     assert all(s["step_ms"] > 0 for s in steps)
 
 

@@ -87,6 +87,11 @@ class Expert(nn.Module):
         return self.proj(self.transformer(tokens)[:, 0])
 
 
+# PyTorch's fused attention kernels have failed on batches of 2^16 rows and more (pytorch
+# issue 146704; PRs 180718 and 181235 for cuDNN): the experts' batch E x B stays under it.
+ATTENTION_MAX_BATCH = 65535
+
+
 def _stacked_linear(linears: Sequence[nn.Linear], x: torch.Tensor) -> torch.Tensor:
     """Expert e's Linear on x[e], for every e at once: x (E, ..., in) -> (E, ..., out).
 
@@ -115,7 +120,13 @@ def _stacked_layer(layers: Sequence[EncoderLayer], x: torch.Tensor) -> torch.Ten
     heads = layers[0].heads
     qkv = _stacked_linear([layer.qkv for layer in layers], x)
     q, k, v = qkv.reshape(e * b, t, 3, heads, d // heads).permute(2, 0, 3, 1, 4)
-    a = F.scaled_dot_product_attention(q, k, v).transpose(1, 2).reshape(e, b, t, d)
+    if e * b <= ATTENTION_MAX_BATCH:
+        a = F.scaled_dot_product_attention(q, k, v)
+    else:  # one call per expert, each of the batch that dense execution gives it
+        a = torch.cat(
+            [F.scaled_dot_product_attention(*qkv) for qkv in zip(*(z.split(b) for z in (q, k, v)), strict=True)]
+        )
+    a = a.transpose(1, 2).reshape(e, b, t, d)
     x = _stacked_norm([layer.norm1 for layer in layers], x + _stacked_linear([layer.out for layer in layers], a))
     ff0 = [cast(nn.Linear, layer.ff[0]) for layer in layers]
     ff2 = [cast(nn.Linear, layer.ff[2]) for layer in layers]
@@ -170,7 +181,7 @@ class ResidualMoETracker(Actor):
     @classmethod
     def dynamic_shapes(cls, cfg: PolicyConfig) -> str | None:
         if cfg.moe.execution == "gather":
-            return "gathered experts run on new row counts every minibatch: use policy.moe.execution=dense"
+            return "gathered experts run on new row counts every minibatch: use policy.moe.execution=dense (or stacked)"
         return None
 
     def base_module(self) -> nn.Module:
