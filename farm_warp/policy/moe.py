@@ -108,10 +108,11 @@ def _stacked_linear(linears: Sequence[nn.Linear], x: torch.Tensor) -> torch.Tens
 
 
 def _stacked_norm(norms: Sequence[nn.LayerNorm], x: torch.Tensor) -> torch.Tensor:
-    """Expert e's LayerNorm on x[e] (E, B, T, D): one normalisation, then each expert's affine."""
+    """Expert e's LayerNorm on x[e] (E, B, T, D): one normalisation, then each expert's affine
+    in one kernel."""
     weight = torch.stack([norm.weight for norm in norms])[:, None, None]
     bias = torch.stack([norm.bias for norm in norms])[:, None, None]
-    return F.layer_norm(x, norms[0].normalized_shape, eps=norms[0].eps) * weight + bias
+    return torch.addcmul(bias, F.layer_norm(x, norms[0].normalized_shape, eps=norms[0].eps), weight)
 
 
 def _stacked_layer(layers: Sequence[EncoderLayer], x: torch.Tensor) -> torch.Tensor:
