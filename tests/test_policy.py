@@ -103,7 +103,7 @@ def _distinct_experts(moe: ActorCritic, seed: int = 1) -> None:
 def test_the_moe_executions_agree_in_actions_and_gradients(variant, num_experts, rows, monkeypatch):
     """The MoE executions (policy/config.py) are the same function: equal actions and equal
     gradients of every trained parameter, with experts of their own and a router that sends rows
-    to every expert count; stacked also with its attention split per expert (the large-batch path)."""
+    to every expert count; stacked also with its attention in pieces (the large-batch path)."""
     torch.manual_seed(0)
     base = ActorCritic(PRESETS["small"]("base").policy, SHAPES, 69)
     cfg = _moe_config(variant=variant)
@@ -117,7 +117,7 @@ def test_the_moe_executions_agree_in_actions_and_gradients(variant, num_experts,
     results = []
     for execution, attention_batch in (("gather", None), ("dense", None), ("stacked", None), ("stacked", rows)):
         if attention_batch:
-            monkeypatch.setattr("farm_warp.policy.moe.ATTENTION_MAX_BATCH", attention_batch)
+            monkeypatch.setattr("farm_warp.policy.tracker.ATTENTION_MAX_BATCH", attention_batch)
         moe.zero_grad(set_to_none=True)
         mean, aux = moe.actor(obs, execution=execution)
         (mean.square().sum() + aux["router_logits"].sum()).backward()

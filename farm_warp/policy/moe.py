@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Iterable, Sequence
+from functools import partial
 from typing import cast
 
 import torch
@@ -22,7 +23,7 @@ from torch import nn
 from farm_warp.policy.config import MoEConfig, MoEExecution, PolicyConfig
 from farm_warp.policy.kinds import Actor, ObsShapes
 from farm_warp.policy.layers import mlp
-from farm_warp.policy.tracker import EncoderLayer, FCTracker
+from farm_warp.policy.tracker import EncoderLayer, FCTracker, encoder_layer
 
 
 def dea_assignment(p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -87,11 +88,6 @@ class Expert(nn.Module):
         return self.proj(self.transformer(tokens)[:, 0])
 
 
-# PyTorch's fused attention kernels have failed on batches of 2^16 rows and more (pytorch
-# issue 146704; PRs 180718 and 181235 for cuDNN): the experts' batch E x B stays under it.
-ATTENTION_MAX_BATCH = 65535
-
-
 def _stacked_linear(linears: Sequence[nn.Linear], x: torch.Tensor) -> torch.Tensor:
     """Expert e's Linear on x[e], for every e at once: x (E, ..., in) -> (E, ..., out).
 
@@ -117,22 +113,17 @@ def _stacked_norm(norms: Sequence[nn.LayerNorm], x: torch.Tensor) -> torch.Tenso
 
 def _stacked_layer(layers: Sequence[EncoderLayer], x: torch.Tensor) -> torch.Tensor:
     """EncoderLayer.forward of expert e on x[e] (E, B, T, D), all experts in the same kernels."""
-    e, b, t, d = x.shape
-    heads = layers[0].heads
-    qkv = _stacked_linear([layer.qkv for layer in layers], x)
-    q, k, v = qkv.reshape(e * b, t, 3, heads, d // heads).permute(2, 0, 3, 1, 4)
-    if e * b <= ATTENTION_MAX_BATCH:
-        a = F.scaled_dot_product_attention(q, k, v)
-    else:  # one call per expert, each of the batch that dense execution gives it
-        a = torch.cat(
-            [F.scaled_dot_product_attention(*qkv) for qkv in zip(*(z.split(b) for z in (q, k, v)), strict=True)]
-        )
-    a = a.transpose(1, 2).reshape(e, b, t, d)
-    x = _stacked_norm([layer.norm1 for layer in layers], x + _stacked_linear([layer.out for layer in layers], a))
     ff0 = [cast(nn.Linear, layer.ff[0]) for layer in layers]
     ff2 = [cast(nn.Linear, layer.ff[2]) for layer in layers]
-    h = F.relu(_stacked_linear(ff0, x))
-    return _stacked_norm([layer.norm2 for layer in layers], x + _stacked_linear(ff2, h))
+    return encoder_layer(
+        x,
+        layers[0].heads,
+        qkv=partial(_stacked_linear, [layer.qkv for layer in layers]),
+        out=partial(_stacked_linear, [layer.out for layer in layers]),
+        ff=lambda h: _stacked_linear(ff2, F.relu(_stacked_linear(ff0, h))),
+        norm1=partial(_stacked_norm, [layer.norm1 for layer in layers]),
+        norm2=partial(_stacked_norm, [layer.norm2 for layer in layers]),
+    )
 
 
 def stacked_experts(experts: Iterable[nn.Module], tokens: torch.Tensor) -> torch.Tensor:

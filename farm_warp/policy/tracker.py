@@ -8,6 +8,8 @@ output MLP to 69 action means squashed by tanh. Exploration noise is a fixed log
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -39,6 +41,34 @@ class Tokenizer(nn.Module):
         return tokens + self.position
 
 
+# PyTorch's fused attention kernels have failed on batches of 2^16 rows and more (pytorch issue
+# 146704; PRs 180718 and 181235 for cuDNN), a size that a minibatch of 32768 rows through two
+# stacked experts reaches: ``attention`` keeps every call under it.
+ATTENTION_MAX_BATCH = 65535
+
+
+def attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """Scaled dot-product attention over (batch, heads, tokens, dim), in calls of at most
+    ATTENTION_MAX_BATCH rows (each row's attention is its own: the same result in pieces)."""
+    if q.shape[0] <= ATTENTION_MAX_BATCH:
+        return F.scaled_dot_product_attention(q, k, v)
+    parts = (z.split(ATTENTION_MAX_BATCH) for z in (q, k, v))
+    return torch.cat([F.scaled_dot_product_attention(*qkv) for qkv in zip(*parts, strict=True)])
+
+
+Fn = Callable[[torch.Tensor], torch.Tensor]
+
+
+def encoder_layer(x: torch.Tensor, heads: int, qkv: Fn, out: Fn, ff: Fn, norm1: Fn, norm2: Fn) -> torch.Tensor:
+    """A post-norm encoder layer on x (..., T, D), from its parts as functions: one layer's own
+    modules (EncoderLayer), or every expert's side by side (moe.stacked_experts)."""
+    t, d = x.shape[-2:]
+    q, k, v = qkv(x).reshape(-1, t, 3, heads, d // heads).permute(2, 0, 3, 1, 4)
+    a = attention(q, k, v).transpose(1, 2).reshape(x.shape)
+    x = norm1(x + out(a))
+    return norm2(x + ff(x))
+
+
 class EncoderLayer(nn.Module):
     """Post-norm transformer encoder layer (as torch's default), written out so that no
     inference fast path changes numerics between a trainable and a frozen copy."""
@@ -53,11 +83,7 @@ class EncoderLayer(nn.Module):
         self.norm2 = nn.LayerNorm(dim)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        b, t, d = x.shape
-        q, k, v = self.qkv(x).view(b, t, 3, self.heads, d // self.heads).permute(2, 0, 3, 1, 4)
-        a = F.scaled_dot_product_attention(q, k, v).transpose(1, 2).reshape(b, t, d)
-        x = self.norm1(x + self.out(a))
-        return self.norm2(x + self.ff(x))
+        return encoder_layer(x, self.heads, self.qkv, self.out, self.ff, self.norm1, self.norm2)
 
 
 class Transformer(nn.Module):
