@@ -11,8 +11,8 @@ writes, per checkpoint, group and band (all, low-dynamic, high-dynamic, by the c
 speed at 1.0x): clips, successes, success, falls, and MPJPE_g / MPJPE_l over successful clips.
 
 Groups: each split of --split; with --seen-split, a split's clips by the earlier split each was in
-(SEEN_NAME's training clips, its validation clips, neither: "never seen by SEEN_NAME"); with --families,
-each split's clips per family (the split file's `families`).
+(SEEN_NAME's training clips, its validation clips, neither: "never seen by SEEN_NAME"); with
+--families, each split's clips per family (the split file's `families`).
 """
 
 from __future__ import annotations
@@ -20,30 +20,44 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import sys
+from dataclasses import dataclass
 from pathlib import Path
-
-import numpy as np
+from typing import NoReturn
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from farm_warp.evaluation.report import CLIP_CSV_FIELDS  # noqa: E402
 from farm_warp.motion.splits import Split, read_split  # noqa: E402
 from farm_warp.motion.stats import BANDS, dynamic_band  # noqa: E402
 
-SPLITS = {"validation": "validation", "train": "training"}
+SPLITS = {"validation": "validation", "train": "training"}  # a split file's key: its name here
+NEEDED = ("clip", "success", "fell", "mpjpe_g_mm", "mpjpe_l_mm", "mean_joint_speed_m_s")
+assert set(NEEDED) <= set(CLIP_CSV_FIELDS)
 
 
-def fail(message: str) -> None:
-    print(f"eval_groups.py: {message}", file=sys.stderr)
-    raise SystemExit(2)
+@dataclass(frozen=True)
+class Clip:
+    name: str
+    success: bool
+    fell: bool
+    mpjpe_g_mm: float
+    mpjpe_l_mm: float
+    speed_m_s: float  # mean joint speed as played
 
 
-def read_json(path: Path, what: str) -> dict:
+def fail(message: str) -> NoReturn:
+    raise SystemExit(f"eval_groups.py: {message}")
+
+
+def read_summary(path: Path) -> dict:
     try:
         data = json.loads(path.read_text())
+        float(data["speed"]), float(data["band_threshold_m_s"]), dict(data["checkpoints"]), dict(data["physics"])
     except (OSError, json.JSONDecodeError) as e:
-        fail(f"{path}: cannot read the {what} ({e})")
-    if not isinstance(data, dict):
-        fail(f"{path}: not a {what} (a JSON object)")
+        fail(f"{path}: cannot read the evaluation's summary ({e})")
+    except (KeyError, TypeError, ValueError) as e:
+        fail(f"{path}: not a farm_warp.evaluate summary ({type(e).__name__}: {e})")
     return data
 
 
@@ -52,65 +66,100 @@ def load_split(path: Path) -> Split:
         return read_split(path)
     except ValueError as e:
         fail(str(e))
-        raise
 
 
-def read_clips(path: Path) -> list[dict]:
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    need = {"clip", "success", "fell", "mpjpe_g_mm", "mpjpe_l_mm", "mean_joint_speed_m_s"}
-    if not rows or not need <= set(rows[0]):
-        fail(f"{path}: not an evaluation's per-clip CSV (needs {', '.join(sorted(need))})")
-    return rows
+def read_clips(path: Path) -> list[Clip]:
+    try:
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+    except (OSError, UnicodeDecodeError, csv.Error) as e:
+        fail(f"{path}: cannot read the per-clip CSV ({e})")
+    if not rows or not set(NEEDED) <= set(rows[0]):
+        fail(f"{path}: not an evaluation's per-clip CSV (needs {', '.join(NEEDED)})")
+    clips = []
+    for line, r in enumerate(rows, start=2):
+        try:
+            clip = Clip(
+                r["clip"],
+                r["success"] == "1",
+                r["fell"] == "1",
+                float(r["mpjpe_g_mm"]),
+                float(r["mpjpe_l_mm"]),
+                float(r["mean_joint_speed_m_s"]),
+            )
+        except (TypeError, ValueError) as e:
+            fail(f"{path}: line {line}: {e}")
+        if not math.isfinite(clip.speed_m_s) or (clip.success and not math.isfinite(clip.mpjpe_g_mm + clip.mpjpe_l_mm)):
+            fail(f"{path}: line {line}: a non-finite speed or MPJPE for clip {clip.name!r}")
+        clips.append(clip)
+    return clips
 
 
-def summary_of(rows: list[dict]) -> dict:
-    ok = [r for r in rows if r["success"] == "1"]
-
-    def mean(key: str) -> float | None:
-        return round(float(np.mean([float(r[key]) for r in ok])), 1) if ok else None
-
+def summary_of(clips: list[Clip]) -> dict:
+    """Counts, and the MPJPEs' means over the successful clips (None where none succeeded)."""
+    ok = [c for c in clips if c.success]
     return {
-        "clips": len(rows),
+        "clips": len(clips),
         "succeeded": len(ok),
-        "success": round(len(ok) / len(rows), 4),
-        "falls": sum(r["fell"] == "1" for r in rows),
-        "mpjpe_g_mm": mean("mpjpe_g_mm"),
-        "mpjpe_l_mm": mean("mpjpe_l_mm"),
+        "success": len(ok) / len(clips),
+        "falls": sum(c.fell for c in clips),
+        "mpjpe_g_mm": sum(c.mpjpe_g_mm for c in ok) / len(ok) if ok else None,
+        "mpjpe_l_mm": sum(c.mpjpe_l_mm for c in ok) / len(ok) if ok else None,
     }
 
 
-def groups(rows: list[dict], split: Split, seen: Split | None, seen_name: str, families: bool):
-    """[(group name, rows)] in reading order."""
+def groups(
+    clips: list[Clip], split: Split, seen: Split | None, seen_name: str, families: bool
+) -> list[tuple[str, list[Clip]]]:
+    """[(group name, clips)] in reading order."""
     out = []
     for key, name in SPLITS.items():
-        members = [r for r in rows if split.label(r["clip"]) == key]
+        members = [c for c in clips if split.label(c.name) == key]
         if not members:
             continue
         out.append((name, members))
         if seen is not None:
             for earlier in ("train", "validation"):
-                part = [r for r in members if seen.label(r["clip"]) == earlier]
+                part = [c for c in members if seen.label(c.name) == earlier]
                 if part:
                     out.append((f"{name}, {seen_name}'s {SPLITS[earlier]} clips", part))
-            new = [r for r in members if seen.label(r["clip"]) is None]
+            new = [c for c in members if seen.label(c.name) is None]
             if new:
                 out.append((f"{name}, never seen by {seen_name}", new))
         if families:
-            family = {r["clip"]: split.families.get(r["clip"], "?") for r in members}
+            family = {c.name: split.families.get(c.name, "(none)") for c in members}
             for f in sorted(set(family.values())):
-                out.append((f"{name}, family {f}", [r for r in members if family[r["clip"]] == f]))
+                out.append((f"{name}, family {f}", [c for c in members if family[c.name] == f]))
+    return out
+
+
+def check_bands(band_of: dict[str, str], clips: list[Clip], split: Split, results: dict, where: Path) -> None:
+    """The bands rebuilt from the CSV (speeds to 4 decimals) must hold the clips evaluate counted."""
+    for key in SPLITS:
+        for band in BANDS:
+            counted = results.get(f"Total {key} {band}", {}).get("clips")
+            mine = sum(split.label(c.name) == key and band_of[c.name] == band for c in clips)
+            if counted is not None and counted != mine:
+                fail(f"{where}: {mine} {key} clips are {band} here, the summary counts {counted}")
+
+
+def rounded(record: dict) -> dict:
+    out = dict(record, success=round(record["success"], 4))
+    for key in ("mpjpe_g_mm", "mpjpe_l_mm"):
+        out[key] = None if record[key] is None else round(record[key], 1)
     return out
 
 
 def table(records: list[dict]) -> str:
     bands = ("all", *BANDS)
-    lines = ["| checkpoint | clips | " + " | ".join(bands) + " |", "|---|---|" + "---:|" * len(bands)]
+    lines = ["| checkpoint | group | " + " | ".join(bands) + " |", "|---|---|" + "---:|" * len(bands)]
     cells: dict[tuple[str, str], dict[str, str]] = {}
     for r in records:
-        g = "-" if r["mpjpe_g_mm"] is None else f"{r['mpjpe_g_mm']:.0f} mm"
-        text = f"{100 * r['succeeded'] / r['clips']:.1f}% of {r['clips']}, {g}, {r['falls']} falls"
-        cells.setdefault((r["label"], r["clips_of"]), {})[r["band"]] = text
+        error = "-" if r["mpjpe_g_mm"] is None else f"{r['mpjpe_g_mm']:.0f} mm"
+        falls = f"{r['falls']} fall" + ("" if r["falls"] == 1 else "s")
+        cells.setdefault((r["label"], r["clips_of"]), {})[r["band"]] = (
+            f"{100 * r['success']:.1f}% of {r['clips']}, {error}, {falls}"
+        )
     for (label, group), row in cells.items():
         lines.append(f"| {label} | {group} | " + " | ".join(row.get(b, "-") for b in bands) + " |")
     return "\n".join(lines) + "\n"
@@ -126,38 +175,36 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--out", type=Path, help="write the JSON lines here (default: stdout, then the table)")
     args = p.parse_args(argv)
 
-    summary = read_json(args.eval_dir / "summary.json", "evaluation summary")
-    try:
-        speed, threshold = float(summary["speed"]), float(summary["band_threshold_m_s"])
-        checkpoints, physics = dict(summary["checkpoints"]), dict(summary["physics"])
-    except (KeyError, TypeError, ValueError) as e:
-        fail(f"{args.eval_dir / 'summary.json'}: not a farm_warp.evaluate summary ({e})")
+    summary = read_summary(args.eval_dir / "summary.json")
+    speed, threshold = float(summary["speed"]), float(summary["band_threshold_m_s"])
     split = load_split(args.split)
     seen = load_split(args.seen_split) if args.seen_split else None
+    if args.families and not split.families:
+        fail(f"{args.split}: --families, but the split lists no families")
     records = []
-    for label, checkpoint in checkpoints.items():
+    for label, checkpoint in summary["checkpoints"].items():
         path = args.eval_dir / f"clips_{label}.csv"
         if not path.is_file():
             fail(f"{path}: missing (the summary names checkpoint {label!r})")
-        rows = read_clips(path)
-        unlisted = sum(split.label(r["clip"]) is None for r in rows)
+        clips = read_clips(path)
+        unlisted = sum(split.label(c.name) is None for c in clips)
         if unlisted:
-            fail(f"{args.split}: {unlisted} of the evaluation's {len(rows)} clips are in neither split")
-        for name, members in groups(rows, split, seen, args.seen_name, args.families):
-            band_of = [dynamic_band(float(r["mean_joint_speed_m_s"]) / speed, threshold) for r in members]
+            fail(f"{args.split}: {unlisted} of the evaluation's {len(clips)} clips are in neither split")
+        band_of = {c.name: dynamic_band(c.speed_m_s / speed, threshold) for c in clips}
+        check_bands(band_of, clips, split, summary.get("results", {}).get(label, {}), path)
+        head = {"bench": "eval_groups", "label": label, "checkpoint": checkpoint, "motions": summary.get("motions")}
+        head |= {"split": str(args.split), "physics": summary["physics"].get(label), "speed": speed}
+        for name, members in groups(clips, split, seen, args.seen_name, args.families):
             for band in ("all", *BANDS):
-                part = [r for r, b in zip(members, band_of, strict=True) if band in ("all", b)]
+                part = [c for c in members if band in ("all", band_of[c.name])]
                 if part:
-                    head = {"bench": "eval_groups", "label": label, "checkpoint": checkpoint}
-                    head |= {"motions": summary.get("motions"), "split": str(args.split)}
-                    head |= {"physics": physics.get(label), "speed": speed, "clips_of": name, "band": band}
-                    records.append(head | summary_of(part))
-    lines = "".join(json.dumps(r) + "\n" for r in records)
+                    records.append(head | {"clips_of": name, "band": band} | summary_of(part))
+    lines = "".join(json.dumps(rounded(r)) + "\n" for r in records)
     if args.out:
         args.out.write_text(lines)
     else:
         sys.stdout.write(lines)
-    print(table(records), file=sys.stderr if not args.out else sys.stdout)
+    print(table(records), file=sys.stdout if args.out else sys.stderr)
 
 
 if __name__ == "__main__":

@@ -207,26 +207,29 @@ def comparison_table(new_label: str, old_label: str, new: dict, old: dict) -> st
     return "\n".join(lines) + "\n"
 
 
+# The per-clip CSV's columns (benchmarks/eval_groups.py reads them back)
+CLIP_CSV_FIELDS = (
+    "clip",
+    "dataset",
+    "clip_frames",  # the clip's stored frames (as data import and inspect count them)
+    "steps",  # env steps played after the first frame (1/30 s each): clip_frames - 1 at 1x
+    "survived_steps",  # steps before MPJPE_g first exceeded 0.5 m (= steps on success)
+    "success",
+    "fell",
+    "max_mpjpe_g_m",
+    "mpjpe_g_mm",
+    "mpjpe_l_mm",
+    "vel_error_mm_per_frame",
+    "acc_error_mm_per_frame2",
+    "mean_joint_speed_m_s",
+    "route_share",
+)
+
+
 def write_clip_csv(results: list[ClipResult], path: Path) -> None:
-    fields = [
-        "clip",
-        "dataset",
-        "clip_frames",  # the clip's stored frames (as data import and inspect count them)
-        "steps",  # env steps played after the first frame (1/30 s each): clip_frames - 1 at 1x
-        "survived_steps",  # steps before MPJPE_g first exceeded 0.5 m (= steps on success)
-        "success",
-        "fell",
-        "max_mpjpe_g_m",
-        "mpjpe_g_mm",
-        "mpjpe_l_mm",
-        "vel_error_mm_per_frame",
-        "acc_error_mm_per_frame2",
-        "mean_joint_speed_m_s",
-        "route_share",
-    ]
     with atomic_path(path, suffix=".csv") as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(fields)
+        w.writerow(CLIP_CSV_FIELDS)
         for r in results:
             share = "" if r.route_share is None else " ".join(f"{x:.4f}" for x in r.route_share)
             w.writerow(
