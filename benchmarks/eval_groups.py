@@ -18,32 +18,19 @@ Groups: each split of --split; with --seen-split, a split's clips by the earlier
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 from typing import NoReturn
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from farm_warp.evaluation.report import CLIP_CSV_FIELDS  # noqa: E402
+from farm_warp.evaluation.report import read_clip_csv, summarize_group  # noqa: E402
+from farm_warp.evaluation.rollout import ClipResult  # noqa: E402
 from farm_warp.motion.splits import Split, read_split  # noqa: E402
 from farm_warp.motion.stats import BANDS, dynamic_band  # noqa: E402
 
 SPLITS = {"validation": "validation", "train": "training"}  # a split file's key: its name here
-NEEDED = ("clip", "success", "fell", "mpjpe_g_mm", "mpjpe_l_mm", "mean_joint_speed_m_s")
-assert set(NEEDED) <= set(CLIP_CSV_FIELDS)
-
-
-@dataclass(frozen=True)
-class Clip:
-    name: str
-    success: bool
-    fell: bool
-    mpjpe_g_mm: float
-    mpjpe_l_mm: float
-    speed_m_s: float  # mean joint speed as played
 
 
 def fail(message: str) -> NoReturn:
@@ -68,49 +55,35 @@ def load_split(path: Path) -> Split:
         fail(str(e))
 
 
-def read_clips(path: Path) -> list[Clip]:
+def read_clips(path: Path) -> list[ClipResult]:
     try:
-        with open(path, newline="") as f:
-            rows = list(csv.DictReader(f))
-    except (OSError, UnicodeDecodeError, csv.Error) as e:
-        fail(f"{path}: cannot read the per-clip CSV ({e})")
-    if not rows or not set(NEEDED) <= set(rows[0]):
-        fail(f"{path}: not an evaluation's per-clip CSV (needs {', '.join(NEEDED)})")
-    clips = []
-    for line, r in enumerate(rows, start=2):
-        try:
-            clip = Clip(
-                r["clip"],
-                r["success"] == "1",
-                r["fell"] == "1",
-                float(r["mpjpe_g_mm"]),
-                float(r["mpjpe_l_mm"]),
-                float(r["mean_joint_speed_m_s"]),
-            )
-        except (TypeError, ValueError) as e:
-            fail(f"{path}: line {line}: {e}")
-        if not math.isfinite(clip.speed_m_s) or (clip.success and not math.isfinite(clip.mpjpe_g_mm + clip.mpjpe_l_mm)):
-            fail(f"{path}: line {line}: a non-finite speed or MPJPE for clip {clip.name!r}")
-        clips.append(clip)
+        clips = read_clip_csv(path)
+    except ValueError as e:
+        fail(str(e))
+    for c in clips:
+        if c.success and not math.isfinite(c.mpjpe_g + c.mpjpe_l):
+            fail(f"{path}: clip {c.name!r} succeeded with a non-finite MPJPE")
     return clips
 
 
-def summary_of(clips: list[Clip]) -> dict:
+def summary_of(clips: list[ClipResult]) -> dict:
     """Counts, and the MPJPEs' means over the successful clips (None where none succeeded)."""
-    ok = [c for c in clips if c.success]
+    s = summarize_group(clips)
+    succeeded = s["clips"] - s["failures"]
+    mean = {k: None if math.isnan(s[k]) else s[k] for k in ("mpjpe_g", "mpjpe_l")}
     return {
-        "clips": len(clips),
-        "succeeded": len(ok),
-        "success": len(ok) / len(clips),
-        "falls": sum(c.fell for c in clips),
-        "mpjpe_g_mm": sum(c.mpjpe_g_mm for c in ok) / len(ok) if ok else None,
-        "mpjpe_l_mm": sum(c.mpjpe_l_mm for c in ok) / len(ok) if ok else None,
+        "clips": s["clips"],
+        "succeeded": succeeded,
+        "success": succeeded / s["clips"],
+        "falls": s["falls"],
+        "mpjpe_g_mm": mean["mpjpe_g"],
+        "mpjpe_l_mm": mean["mpjpe_l"],
     }
 
 
 def groups(
-    clips: list[Clip], split: Split, seen: Split | None, seen_name: str, families: bool
-) -> list[tuple[str, list[Clip]]]:
+    clips: list[ClipResult], split: Split, seen: Split | None, seen_name: str, families: bool
+) -> list[tuple[str, list[ClipResult]]]:
     """[(group name, clips)] in reading order."""
     out = []
     for key, name in SPLITS.items():
@@ -133,7 +106,7 @@ def groups(
     return out
 
 
-def check_bands(band_of: dict[str, str], clips: list[Clip], split: Split, results: dict, where: Path) -> None:
+def check_bands(band_of: dict[str, str], clips: list[ClipResult], split: Split, results: dict, where: Path) -> None:
     """The bands rebuilt from the CSV (speeds to 4 decimals) must hold the clips evaluate counted."""
     for key in SPLITS:
         for band in BANDS:
@@ -190,7 +163,7 @@ def main(argv: list[str] | None = None) -> None:
         unlisted = sum(split.label(c.name) is None for c in clips)
         if unlisted:
             fail(f"{args.split}: {unlisted} of the evaluation's {len(clips)} clips are in neither split")
-        band_of = {c.name: dynamic_band(c.speed_m_s / speed, threshold) for c in clips}
+        band_of = {c.name: dynamic_band(c.mean_joint_speed / speed, threshold) for c in clips}
         check_bands(band_of, clips, split, summary.get("results", {}).get(label, {}), path)
         head = {"bench": "eval_groups", "label": label, "checkpoint": checkpoint, "motions": summary.get("motions")}
         head |= {"split": str(args.split), "physics": summary["physics"].get(label), "speed": speed}

@@ -11,14 +11,18 @@ It prints the local URL. On a remote machine, forward the port: ssh -L 8080:loca
 from __future__ import annotations
 
 import argparse
-import csv
 import json
+import math
 import socket
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from farm_warp.motion.formats import motion_sources
 from farm_warp.utils.cli import Parser, command_main
+
+if TYPE_CHECKING:
+    from farm_warp.evaluation.rollout import ClipResult
 
 DEFAULT_PORT = 8080
 
@@ -55,8 +59,10 @@ def main(argv: list[str] | None = None) -> int:
     return command_main(argv, build_parser().parse_args, early, run)
 
 
-def from_eval(folder: Path) -> tuple[list[str], list[str], float, dict[str, list[dict]]]:
-    """An evaluation folder's checkpoints, motion specs, speed, and per-clip rows by label."""
+def from_eval(folder: Path) -> tuple[list[str], list[str], float, dict[str, list[ClipResult]]]:
+    """An evaluation folder's checkpoints, motion specs, speed, and per-clip results by label."""
+    from farm_warp.evaluation.report import read_clip_csv
+
     summary_path = folder / "summary.json"
     if not summary_path.is_file():
         raise ValueError(f"--from-eval {folder}: no summary.json (an evaluate --out folder holds one)")
@@ -67,19 +73,17 @@ def from_eval(folder: Path) -> tuple[list[str], list[str], float, dict[str, list
         path = folder / f"clips_{label}.csv"
         if not path.is_file():
             raise ValueError(f"--from-eval {folder}: {path.name} is missing")
-        with open(path, newline="") as f:
-            rows[label] = list(csv.DictReader(f))
+        rows[label] = read_clip_csv(path)
     return list(checkpoints.values()), summary.get("motions") or ["embedded"], float(summary.get("speed", 1.0)), rows
 
 
-def worst_first(rows: list[dict]) -> list[str]:
+def worst_first(results: list[ClipResult]) -> list[str]:
     """Failed clips first, earliest failure first; then the rest by MPJPE_g, largest first."""
 
-    def key(r: dict):
-        steps = max(int(r["steps"]), 1)
-        return (int(r["success"]), int(r["survived_steps"]) / steps, -float(r["mpjpe_g_mm"] or 0.0))
+    def key(r: ClipResult):
+        return (r.success, r.survived_share, -(r.mpjpe_g if math.isfinite(r.mpjpe_g) else 0.0))
 
-    return [r["clip"] for r in sorted(rows, key=key)]
+    return [r.name for r in sorted(results, key=key)]
 
 
 def port_free(host: str, port: int) -> bool:
@@ -98,7 +102,7 @@ def run(args) -> int:
     from farm_warp.viewer.app import SPEEDS, ClipEntry
     from farm_warp.viewer.frames import ClipPlayer
 
-    rows: dict[str, list[dict]] = {}
+    rows: dict[str, list[ClipResult]] = {}
     checkpoints, specs, speed = args.checkpoint or [], args.motions, args.speed
     if args.from_eval:
         eval_ckpts, eval_specs, eval_speed, rows = from_eval(Path(args.from_eval))
@@ -133,10 +137,9 @@ def run(args) -> int:
     for name in order:
         entry = ClipEntry(name)
         for label, table in zip(labels, rows.values(), strict=False):
-            row = next((r for r in table if r["clip"] == name), None)
+            row = next((r for r in table if r.name == name), None)
             if row is not None:
-                ok = bool(int(row["success"]))
-                entry.scores[label] = (ok, float(row["mpjpe_g_mm"]) if row["mpjpe_g_mm"] else None)
+                entry.scores[label] = (row.success, row.mpjpe_g if math.isfinite(row.mpjpe_g) else None)
         entries.append(entry)
     players = [
         ClipPlayer(label, policy_from_checkpoint(c, args.device), checkpoint_config(c).env, motions, args.device)

@@ -7,12 +7,12 @@ from pathlib import Path
 
 import pytest
 
+from farm_warp.evaluation.report import CLIP_CSV_FIELDS
 from farm_warp.motion.splits import Split, write_split
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import eval_groups  # noqa: E402
 
-FIELDS = ["clip", "dataset", "success", "fell", "mpjpe_g_mm", "mpjpe_l_mm", "mean_joint_speed_m_s"]
 SPEED, THRESHOLD = 1.5, 1.4  # played at 1.5x; a band threshold other than the default 1.25
 # clip: (success, fell, MPJPE_g, MPJPE_l, mean joint speed as played at 1.5x); the band at 1.0x
 CLIPS = {
@@ -41,11 +41,12 @@ def write_eval(out: Path, counts=BAND_COUNTS, speed_cell=None) -> None:
     for label in ("b", "f"):
         with open(out / f"clips_{label}.csv", "w", newline="") as f:
             w = csv.writer(f)
-            w.writerow(FIELDS)
+            w.writerow(CLIP_CSV_FIELDS)
             for clip, (ok, fell, g, lo, v) in CLIPS.items():
                 if label == "f":  # a second checkpoint that tracks every clip
                     ok, fell = 1, 0
-                w.writerow([clip, "d", ok, fell, g, lo, speed_cell if speed_cell and clip == "kick_a" else v])
+                speed = speed_cell if speed_cell and clip == "kick_a" else v
+                w.writerow([clip, "d", 91, 90, 90 if ok else 30, ok, fell, 0.3, g, lo, 1.0, 1.0, speed, ""])
 
 
 @pytest.fixture

@@ -185,6 +185,27 @@ def test_summaries_and_relative_changes():
     assert md.splitlines()[2].startswith("| Method | d1 Succ") and "| new | 100.0 | 40.0 | 33.0 |" in md
 
 
+def test_the_per_clip_csv_reads_back_as_it_was_written(tmp_path):
+    results = [
+        ClipResult(
+            "a", "d1", 90, True, False, 0.31, 40.25, 30.5, 2.125, 1.5, 1.2345, 90, [0.25, 0.5, 0.25], clip_frames=91
+        ),
+        ClipResult("b", "d2", 60, False, True, 0.9, 900.0, 800.0, 9.0, 8.0, 2.5, 17, clip_frames=61),
+    ]
+    path = tmp_path / "clips_x.csv"
+    report.write_clip_csv(results, path)
+    back = report.read_clip_csv(path)
+    assert back == results  # every field the CSV holds, at the precision it writes
+    assert report.summarize_group(back) == report.summarize_group(results)
+    lines = path.read_text().splitlines()
+    path.write_text("\n".join([lines[0], lines[1], lines[2].replace(",1,", ",yes,", 1)]) + "\n")
+    with pytest.raises(ValueError, match=r"clips_x.csv: line 3: .*'yes', not 0 or 1"):
+        report.read_clip_csv(path)
+    path.write_text("clip,success\na,1\n")
+    with pytest.raises(ValueError, match="clips_x.csv: not an evaluation's per-clip CSV"):
+        report.read_clip_csv(path)
+
+
 def test_usd_stage_has_the_prims_the_time_range_and_moving_transforms(embedded_library, tmp_path):
     from pxr import Usd, UsdGeom
 

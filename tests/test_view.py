@@ -119,12 +119,13 @@ def test_the_clip_list_and_the_speed_replay_the_clip(embedded_library):
 
 
 def test_an_evaluation_folder_lists_its_clips_worst_first(tmp_path):
-    rows = [
-        {"clip": "a", "steps": "100", "survived_steps": "100", "success": "1", "mpjpe_g_mm": "40.0"},
-        {"clip": "b", "steps": "100", "survived_steps": "30", "success": "0", "mpjpe_g_mm": "90.0"},
-        {"clip": "c", "steps": "100", "survived_steps": "100", "success": "1", "mpjpe_g_mm": "80.0"},
-        {"clip": "d", "steps": "100", "survived_steps": "70", "success": "0", "mpjpe_g_mm": ""},
-    ]
+    from farm_warp.evaluation.rollout import ClipResult
+
+    def result(name, ok, survived, mpjpe_g):
+        return ClipResult(name, "d", 100, ok, not ok, 0.3, mpjpe_g, 30.0, 1.0, 1.0, 1.0, survived)
+
+    rows = [result("a", True, 100, 40.0), result("b", False, 30, 90.0), result("c", True, 100, 80.0)]
+    rows.append(result("d", False, 70, float("nan")))
     assert view_cli.worst_first(rows) == ["b", "d", "c", "a"]
     with pytest.raises(ValueError, match="no summary.json"):
         view_cli.from_eval(tmp_path)
@@ -132,10 +133,7 @@ def test_an_evaluation_folder_lists_its_clips_worst_first(tmp_path):
     (tmp_path / "summary.json").write_text(json.dumps(summary))
     with pytest.raises(ValueError, match="clips_base.csv is missing"):
         view_cli.from_eval(tmp_path)
-    from farm_warp.evaluation.rollout import ClipResult
-
-    result = ClipResult("a", "d", 10, False, True, 0.7, 50.0, 30.0, 1.0, 1.0, 1.0, 4)
-    report.write_clip_csv([result], tmp_path / "clips_base.csv")
+    report.write_clip_csv([result("a", False, 4, 50.0)], tmp_path / "clips_base.csv")
     ckpts, specs, speed, table = view_cli.from_eval(tmp_path)
     assert (ckpts, specs, speed) == (["x.pt"], ["m.npz"], 1.25)
     assert view_cli.worst_first(table["base"]) == ["a"]

@@ -252,6 +252,50 @@ def write_clip_csv(results: list[ClipResult], path: Path) -> None:
             )
 
 
+def read_clip_csv(path: Path) -> list[ClipResult]:
+    """The results a per-clip CSV of ``write_clip_csv`` holds (their traces are not in it); a
+    ValueError naming the file, and the line where one is at fault."""
+    try:
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+    except (OSError, UnicodeDecodeError, csv.Error) as e:
+        raise ValueError(f"{path}: cannot read the per-clip CSV ({e})") from e
+    if not rows or not set(CLIP_CSV_FIELDS) <= set(rows[0]):
+        raise ValueError(f"{path}: not an evaluation's per-clip CSV (needs the columns {', '.join(CLIP_CSV_FIELDS)})")
+    results = []
+    for line, r in enumerate(rows, start=2):
+        try:
+            share = [float(x) for x in r["route_share"].split()] or None
+            result = ClipResult(
+                name=r["clip"],
+                dataset=r["dataset"],
+                frames=int(r["steps"]),
+                success=_flag(r["success"]),
+                fell=_flag(r["fell"]),
+                max_mpjpe_g=float(r["max_mpjpe_g_m"]),
+                mpjpe_g=float(r["mpjpe_g_mm"]),
+                mpjpe_l=float(r["mpjpe_l_mm"]),
+                vel_error=float(r["vel_error_mm_per_frame"]),
+                acc_error=float(r["acc_error_mm_per_frame2"]),
+                mean_joint_speed=float(r["mean_joint_speed_m_s"]),
+                survived_frames=int(r["survived_steps"]),
+                route_share=share,
+                clip_frames=int(r["clip_frames"]),
+            )
+        except (AttributeError, TypeError, ValueError) as e:  # a short row's cells are None
+            raise ValueError(f"{path}: line {line}: {e}") from e
+        if not math.isfinite(result.mean_joint_speed):
+            raise ValueError(f"{path}: line {line}: clip {result.name!r} has a non-finite mean joint speed")
+        results.append(result)
+    return results
+
+
+def _flag(cell: str) -> bool:
+    if cell not in ("0", "1"):
+        raise ValueError(f"a success or fall cell is {cell!r}, not 0 or 1")
+    return cell == "1"
+
+
 def json_safe(x):
     """NaN and inf (no value: e.g. the MPJPE of successful clips when none succeeded) as null, so
     that the summary is valid JSON; numpy scalars as plain numbers."""
