@@ -414,6 +414,22 @@ def test_the_shipped_base_tracker_loads_and_tracks_a_clip(tmp_path):
     assert total["success_rate"] == 100.0 and total["mpjpe_g"] < 150, total
 
 
+@pytest.mark.parametrize("name", ["base_corpus.pt", "base_corpus_v2.pt", "farm_corpus.pt"])
+def test_each_committed_corpus_actor_loads_alone_and_tracks_a_clip(tmp_path, name):
+    """The README's corpus checkpoints are actors without their critics (those stay out of git):
+    each must load alone, a copy with no critic file beside it, and track the embedded walk."""
+    import shutil
+    from pathlib import Path
+
+    actor = tmp_path / name
+    shutil.copy(Path(__file__).resolve().parent.parent / "checkpoints" / name, actor)
+    out = tmp_path / "eval"
+    argv = ["--checkpoint", str(actor), "--motions", "embedded", "--clips", "walk", "--out", str(out), "--quiet"]
+    assert eval_cli.main(argv) == 0
+    total = json.loads((out / "summary.json").read_text())["results"][actor.stem]["Total"]
+    assert total["success_rate"] == 100.0 and total["mpjpe_g"] < 150, total
+
+
 def test_evaluate_never_overwrites_an_earlier_evaluation_by_default(tmp_path):
     from farm_warp.evaluate import unused_dir
 
