@@ -120,8 +120,14 @@ def test_export_cli_weights_and_onnx(embedded_library, tmp_path, capsys):
     moved = {k: v + 1e-2 if v.is_floating_point() else v for k, v in full["policy"].items()}
     save_weights({**full, "policy": moved}, other, critic_apart=True)
     critic.write_bytes(other.with_name("w_critic.pt").read_bytes())
-    with pytest.raises(CheckpointError, match="critic of other weights"):
+    with pytest.raises(CheckpointError, match="critic of other weights") as e:
         load_checkpoint(apart)
+    assert "renamed" not in str(e.value)
+    renamed = apart.with_name("mine.pt")  # a renamed actor still names w_critic.pt: the error says how to mend it
+    renamed.write_bytes(apart.read_bytes())
+    with pytest.raises(CheckpointError, match="mine.pt was exported beside w_critic.pt and renamed since"):
+        load_checkpoint(renamed)
+    renamed.unlink()
     critic.unlink()
     capsys.readouterr()
     # the actor alone: it evaluates, exports ONNX and starts FARM; what trains the whole policy refuses

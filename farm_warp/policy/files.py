@@ -126,7 +126,13 @@ def _join_critic(ckpt: dict, path: Path) -> None:
     if not isinstance(part, dict) or part.get("format") != CRITIC_FORMAT:
         raise CheckpointError(cpath, f"not a farm_warp critic file (expected format {CRITIC_FORMAT!r})")
     if part.get("actor_fingerprint") != weights_fingerprint(ckpt["policy"]):
-        raise CheckpointError(cpath, f"is the critic of other weights than {path.name}'s (written by another export)")
+        why = f"is the critic of other weights than {path.name}'s (written by another export)"
+        if cpath.name != critic_path(path).name:  # the actor was renamed: it still names its old critic
+            why += (
+                f"; {path.name} was exported beside {cpath.name} and renamed since: export it again under its"
+                f" new name (python -m farm_warp.export --checkpoint OLD.pt --weights {path.name} --critic-apart)"
+            )
+        raise CheckpointError(cpath, why)
     ckpt["policy"].update(part["critic"])
 
 
