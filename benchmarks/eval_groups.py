@@ -57,13 +57,9 @@ def load_split(path: Path) -> Split:
 
 def read_clips(path: Path) -> list[ClipResult]:
     try:
-        clips = read_clip_csv(path)
+        return read_clip_csv(path)
     except ValueError as e:
         fail(str(e))
-    for c in clips:
-        if c.success and not math.isfinite(c.mpjpe_g + c.mpjpe_l):
-            fail(f"{path}: clip {c.name!r} succeeded with a non-finite MPJPE")
-    return clips
 
 
 def summary_of(clips: list[ClipResult]) -> dict:

@@ -133,11 +133,12 @@ def run(args) -> int:
     labels = [Path(c).stem if Path(c).suffix else Path(c).name for c in checkpoints]
     if len(set(labels)) < len(labels):
         labels = [f"{i + 1}:{label}" for i, label in enumerate(labels)]
+    by_name = [{r.name: r for r in table} for table in rows.values()]  # one lookup per clip, not a scan
     entries = []
     for name in order:
         entry = ClipEntry(name)
-        for label, table in zip(labels, rows.values(), strict=False):
-            row = next((r for r in table if r.name == name), None)
+        for label, table in zip(labels, by_name, strict=False):
+            row = table.get(name)
             if row is not None:
                 entry.scores[label] = (row.success, row.mpjpe_g if math.isfinite(row.mpjpe_g) else None)
         entries.append(entry)

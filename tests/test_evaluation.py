@@ -201,6 +201,9 @@ def test_the_per_clip_csv_reads_back_as_it_was_written(tmp_path):
     path.write_text("\n".join([lines[0], lines[1], lines[2].replace(",1,", ",yes,", 1)]) + "\n")
     with pytest.raises(ValueError, match=r"clips_x.csv: line 3: .*'yes', not 0 or 1"):
         report.read_clip_csv(path)
+    path.write_text("\n".join([lines[0], lines[1].replace(",40.25,", ",nan,", 1)]) + "\n")
+    with pytest.raises(ValueError, match=r"clips_x.csv: line 2: clip 'a' succeeded with a non-finite MPJPE"):
+        report.read_clip_csv(path)
     path.write_text("clip,success\na,1\n")
     with pytest.raises(ValueError, match="clips_x.csv: not an evaluation's per-clip CSV"):
         report.read_clip_csv(path)

@@ -286,6 +286,8 @@ def read_clip_csv(path: Path) -> list[ClipResult]:
             raise ValueError(f"{path}: line {line}: {e}") from e
         if not math.isfinite(result.mean_joint_speed):
             raise ValueError(f"{path}: line {line}: clip {result.name!r} has a non-finite mean joint speed")
+        if result.success and not math.isfinite(result.mpjpe_g + result.mpjpe_l):
+            raise ValueError(f"{path}: line {line}: clip {result.name!r} succeeded with a non-finite MPJPE")
         results.append(result)
     return results
 
