@@ -15,6 +15,7 @@ from farm_warp.policy.files import (
     check_pair,
     load_checkpoint,
     policy_from_checkpoint,
+    require_critic,
     save_weights,
 )
 from farm_warp.policy.onnx_export import export_onnx
@@ -116,6 +117,7 @@ def test_export_cli_weights_and_onnx(embedded_library, tmp_path, capsys):
     assert all(torch.equal(joined["policy"][k], v) for k, v in small["policy"].items())
     policy_from_checkpoint(joined, "cpu")  # strict: every key back
     critic = apart.with_name("w_critic.pt")
+    joined_critic = critic.read_bytes()
     other = tmp_path / "other" / "w.pt"  # another export's critic does not pair with these weights
     moved = {k: v + 1e-2 if v.is_floating_point() else v for k, v in full["policy"].items()}
     save_weights({**full, "policy": moved}, other, critic_apart=True)
@@ -123,11 +125,24 @@ def test_export_cli_weights_and_onnx(embedded_library, tmp_path, capsys):
     with pytest.raises(CheckpointError, match="critic of other weights") as e:
         load_checkpoint(apart)
     assert "renamed" not in str(e.value)
-    renamed = apart.with_name("mine.pt")  # a renamed actor still names w_critic.pt: the error says how to mend it
+    # a renamed actor still names w_critic.pt, here another export's: it is the actor alone, and what
+    # needs its critic says how to mend it; beside its own critic under the new name it is whole again
+    renamed = apart.with_name("mine.pt")
     renamed.write_bytes(apart.read_bytes())
-    with pytest.raises(CheckpointError, match="mine.pt was exported beside w_critic.pt and renamed since"):
-        load_checkpoint(renamed)
-    renamed.unlink()
+    mine = load_checkpoint(renamed)
+    assert mine["critic_missing"] == "w_critic.pt"
+    assert mine["policy"].keys() == head["policy"].keys()
+    with pytest.raises(
+        CheckpointError, match="mine.pt was exported beside w_critic.pt and renamed since.*--init-from needs"
+    ):
+        require_critic(mine, "--init-from")
+    assert export_cli.main(["--checkpoint", str(renamed), "--weights", str(tmp_path / "again.pt")]) == 2
+    assert "export it again under its new name" in capsys.readouterr().err
+    apart.with_name("mine_critic.pt").write_bytes(joined_critic)
+    whole = load_checkpoint(renamed)
+    assert "critic_missing" not in whole and whole["policy"].keys() == small["policy"].keys()
+    for f in (renamed, apart.with_name("mine_critic.pt")):
+        f.unlink()
     critic.unlink()
     capsys.readouterr()
     # the actor alone: it evaluates, exports ONNX and starts FARM; what trains the whole policy refuses
@@ -142,8 +157,8 @@ def test_export_cli_weights_and_onnx(embedded_library, tmp_path, capsys):
     assert check_pair(alone, {"base_fingerprint": base_fingerprint(joined["policy"])}) is None
     assert export_cli.main(["--checkpoint", str(apart), "--onnx", str(tmp_path / "alone.onnx")]) == 0
     assert export_cli.main(["--checkpoint", str(apart), "--weights", str(tmp_path / "again.pt")]) == 2
-    assert "w_critic.pt, which is missing beside it; --weights needs it" in capsys.readouterr().err
-    with pytest.raises(CheckpointError, match="w_critic.pt, which is missing beside it; --init-from needs it"):
+    assert "w_critic.pt, which is missing beside it; --weights needs its critic" in capsys.readouterr().err
+    with pytest.raises(CheckpointError, match="w_critic.pt, which is missing beside it; --init-from needs its critic"):
         Trainer(cfg, embedded_library.select(["walk"]), "cpu", tmp_path / "init", start=Start.init_from(alone))
     farm_cfg = make_config("farm", "small", num_envs=2, iterations=1)
     with pytest.warns(UserWarning, match="the critic starts from new weights"):

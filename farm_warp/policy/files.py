@@ -114,26 +114,42 @@ def _join_critic(ckpt: dict, path: Path) -> None:
     """The critic a weights-only file keeps apart, back into its policy. Where the critic file is
     absent the checkpoint is the actor alone (``critic_missing`` names the file): enough to
     evaluate, mine, export ONNX and start FARM; what trains this policy on calls
-    ``require_critic``. A critic file that is there but is not this actor's is an error."""
-    cpath = path.parent / str(ckpt.pop("critic_file"))
-    if not cpath.exists():
-        ckpt["critic_missing"] = cpath.name
+    ``require_critic``. A critic file that is there but is not this actor's is an error, except
+    for an actor renamed since its export: it still names its old critic, which may now be
+    another export's. Such an actor pairs with the critic under its new name where that one is
+    its own, and is otherwise the actor alone (what needs the critic says why)."""
+    recorded = path.parent / str(ckpt.pop("critic_file"))
+    renamed = recorded.name != critic_path(path).name
+    fingerprint = weights_fingerprint(ckpt["policy"])
+    candidates = [recorded, critic_path(path)] if renamed else [recorded]
+    found = [_read_critic(c) for c in candidates if c.exists()]
+    for part in found:
+        if part.get("actor_fingerprint") == fingerprint:
+            ckpt["policy"].update(part["critic"])
+            return
+    if not found:
+        ckpt["critic_missing"] = recorded.name
         return
+    if not renamed:
+        raise CheckpointError(
+            recorded, f"is the critic of other weights than {path.name}'s (written by another export)"
+        )
+    ckpt["critic_missing"] = recorded.name
+    ckpt["critic_missing_why"] = (
+        f"{path.name} was exported beside {recorded.name} and renamed since, and the critic there now is another"
+        f" export's; export it again under its new name (python -m farm_warp.export --checkpoint OLD.pt"
+        f" --weights {path.name} --critic-apart)"
+    )
+
+
+def _read_critic(cpath: Path) -> dict:
     try:
         part = torch.load(cpath, map_location="cpu", weights_only=True)
     except Exception as e:
         raise CheckpointError(cpath, _unreadable(cpath, e)) from None
     if not isinstance(part, dict) or part.get("format") != CRITIC_FORMAT:
         raise CheckpointError(cpath, f"not a farm_warp critic file (expected format {CRITIC_FORMAT!r})")
-    if part.get("actor_fingerprint") != weights_fingerprint(ckpt["policy"]):
-        why = f"is the critic of other weights than {path.name}'s (written by another export)"
-        if cpath.name != critic_path(path).name:  # the actor was renamed: it still names its old critic
-            why += (
-                f"; {path.name} was exported beside {cpath.name} and renamed since: export it again under its"
-                f" new name (python -m farm_warp.export --checkpoint OLD.pt --weights {path.name} --critic-apart)"
-            )
-        raise CheckpointError(cpath, why)
-    ckpt["policy"].update(part["critic"])
+    return part
 
 
 def _unreadable(path: Path, error: Exception) -> str:
@@ -179,10 +195,12 @@ def require_critic(ckpt: dict, needed_by: str) -> None:
     """Refuse an actor-only checkpoint (its critic file absent) where ``needed_by`` trains or
     writes the whole policy."""
     if "critic_missing" in ckpt:
+        why = ckpt.get(
+            "critic_missing_why", f"keeps its critic apart in {ckpt['critic_missing']}, which is missing beside it"
+        )
         raise CheckpointError(
             ckpt.get("path", "checkpoint"),
-            f"keeps its critic apart in {ckpt['critic_missing']}, which is missing beside it; {needed_by} "
-            "needs it (evaluating, mining, --onnx and starting FARM need the actor alone)",
+            f"{why}; {needed_by} needs its critic (evaluating, mining, --onnx and starting FARM need the actor alone)",
         )
 
 

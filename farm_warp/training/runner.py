@@ -488,8 +488,9 @@ class Trainer:
         critic = "critic_missing" not in base
         if not critic:
             warnings.warn(
-                f"{where}: its critic ({base['critic_missing']}) is not beside it; the critic starts from new "
-                "weights (the actor and normalisers are the base's)",
+                f"{where}: "
+                + base.get("critic_missing_why", f"its critic ({base['critic_missing']}) is not beside it")
+                + "; the critic starts from new weights (the actor and normalisers are the base's)",
                 stacklevel=3,
             )
         try:
