@@ -8,3 +8,18 @@ cut_large() {  # cut_large FILE...: each file over 15 MB is replaced by its part
     fi
   done
 }
+# send_parts FILE PREFIX: FILE cut into PREFIX.part0, ... for a later call to resume from, when it
+# can come back at all: a call returns at most 8 files and 64 MiB, so a checkpoint over
+# PARTS_MAX_MB (default 45) stays on this machine and says so, rather than crowding out the
+# weights beside it (a FARM checkpoint at 4096 envs is over 150 MB: its whole policy, the
+# experts' and critic's optimiser state). PARTS=0: no parts at all.
+send_parts() {
+  local f=$1 prefix=$2 mb
+  [ "${PARTS:-1}" = 1 ] && [ -f "$f" ] || return 0
+  mb=$(( $(stat -c %s "$f") / 1000000 ))
+  if [ "$mb" -gt "${PARTS_MAX_MB:-45}" ]; then
+    echo "== $f is $mb MB, over PARTS_MAX_MB=${PARTS_MAX_MB:-45}: not sent back; a warm machine resumes from it" >&2
+    return 0
+  fi
+  split -b 15M -d -a 1 "$f" "$prefix.part"
+}

@@ -15,10 +15,11 @@
 # the parts of one a previous call brought back and the next one carried in
 # ($CARRY/<case>_latest.pt.part*, with $CARRY/<case>_progress.csv); else it starts fresh.
 # Out: <case>.jsonl (bench_learn's line), <case>_progress.csv, <case>.log,
-# <case>_latest.pt.part* (< 16 MB each; PARTS=0: none) and <case>_best_weights.pt (float16,
+# <case>_latest.pt.part* (< 16 MB each, at most PARTS_MAX_MB=45 MB in all; PARTS=0: none) and <case>_best_weights.pt (float16,
 # the best evaluation's policy; WEIGHTS=0: none).
 set -u
 cd "$(dirname "$0")/.."
+. benchmarks/parts.sh
 case_name=${1:?usage: run_learn.sh walk|asap|all46 [MIN]}
 segment=${2:-}
 out=${OUT:-bench_out}
@@ -55,10 +56,8 @@ python benchmarks/bench_learn.py --case "$case_name" --out "$run" "${resume[@]}"
   2> >(tr '\r' '\n' | grep -v '^\s*$' > "$out/$case_name.log") | tee -a "$out/$case_name.jsonl"
 echo "== $case_name: exit ${PIPESTATUS[0]} after $(( $(date +%s) - start )) s"
 cp "$run/progress.csv" "$out/${case_name}_progress.csv" 2>/dev/null
-if [ "${PARTS:-1}" = 1 ] && [ -f "$run/checkpoints/latest.pt" ]; then
-  split -b 15M -d -a 1 "$run/checkpoints/latest.pt" "$out/${case_name}_latest.pt.part"
-fi
 if [ "${WEIGHTS:-1}" = 1 ] && [ -f "$run/checkpoints/best.pt" ]; then
   python -m farm_warp.export --checkpoint "$run/checkpoints/best.pt" --weights "$out/${case_name}_best_weights.pt"
 fi
+send_parts "$run/checkpoints/latest.pt" "$out/${case_name}_latest.pt"
 grep -E "eval success|done|error|Error" "$out/$case_name.log" | tail -n 4
