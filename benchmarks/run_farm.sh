@@ -18,9 +18,10 @@
 # (evaluated beside them) and makes eval score the mined clips and the split apart. A variant's run continues from
 # runs/farm_<variant> when it holds a checkpoint (same machine), else from the parts a previous
 # call brought back ($CARRY/farm_<variant>_latest.pt.part*), else it starts. Out ($OUT, default
-# bench_out/): mined_clips.json, farm_<variant>_latest.pt.part* (< 16 MB each, when it is at most PARTS_MAX_MB=45 MB in all; PARTS=0: none),
-# farm_<variant>_weights.pt (the actor of the best evaluation, float16; cut into .part* files over
-# 15 MB; its critic stays in runs/farm_<variant>/export/), farm_logs.tgz (logs, CSVs, the
+# bench_out/): mined_clips.json, farm_<variant>_latest.pt.part* (< 16 MB each, when it is at most
+# PARTS_MAX_MB=45 MB in all; PARTS=0: none),
+# farm_<variant>_weights.pt (the actor of the best evaluation, float16) and its critic
+# farm_<variant>_weights_critic.pt, each cut into .part* files over 15 MB (join with cat), farm_logs.tgz (logs, CSVs, the
 # evaluation tables). eval compares the base and every variant named in one table per clip set.
 set -u
 cd "$(dirname "$0")/.."
@@ -63,10 +64,12 @@ case $what in
     grep -E "eval success|error|Error" "runs/logs/farm_$variant.log" | tail -n 3
     cp "$run/progress.csv" "runs/logs/farm_${variant}_progress.csv" 2>/dev/null
     cp "$run/progress.csv" "$out/farm_${variant}_progress.csv" 2>/dev/null
-    if [ -f "$run/checkpoints/best.pt" ]; then  # the actor travels; its critic stays beside it in runs/
+    if [ -f "$run/checkpoints/best.pt" ]; then  # the actor, and its critic apart (only going on training needs it)
       python -m farm_warp.export --checkpoint "$run/checkpoints/best.pt" \
         --weights "$run/export/farm_${variant}_weights.pt" --critic-apart
-      cp "$run/export/farm_${variant}_weights.pt" "$out/" && cut_large "$out/farm_${variant}_weights.pt"
+      for f in "farm_${variant}_weights.pt" "farm_${variant}_weights_critic.pt"; do
+        cp "$run/export/$f" "$out/" && cut_large "$out/$f"
+      done
     fi
     send_parts "$run/checkpoints/latest.pt" "$out/farm_${variant}_latest.pt" ;;
   sweep)
