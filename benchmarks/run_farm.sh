@@ -12,7 +12,8 @@
 #                                                    limit, set DEADLINE_S high)
 #   bash benchmarks/run_farm.sh eval VARIANT...      evaluate the base and each variant at 1.0x, 1.25x, 1.5x
 #
-# BASE (default checkpoints/base_fast.pt) is the base checkpoint. MOTIONS (default: embedded and
+# BASE (default checkpoints/base_fast.pt) is the base checkpoint. EVAL_EVERY (default: the
+# preset's) sets a new run's iterations between in-training evaluations, which the clock counts. MOTIONS (default: embedded and
 # $ASAP_DATA, the 46 clips) names the datasets, e.g. MOTIONS=corpus.npz; SPLIT (default none), e.g.
 # SPLIT=benchmarks/splits/corpus_v1.json, keeps its validation clips out of mining and training
 # (evaluated beside them) and makes eval score the mined clips and the split apart. A variant's run continues from
@@ -59,6 +60,7 @@ case $what in
           "${split[@]}" --variant "$variant" --out "$run" --time-limit "${BUDGET:-10}")
     [ -f "$run/checkpoints/latest.pt" ] && args+=(--resume "$run")
     [ -n "$segment" ] && args+=(--stop-after "$segment")
+    [ -n "${EVAL_EVERY:-}" ] && [ ! -f "$run/checkpoints/latest.pt" ] && args+=(--eval-every "$EVAL_EVERY")
     python -m farm_warp.train "${args[@]}" 2> >(log "farm_$variant")
     echo "== farm $variant: exit $?"
     grep -E "eval success|error|Error" "runs/logs/farm_$variant.log" | tail -n 3
