@@ -18,7 +18,10 @@
 # SPLIT=benchmarks/splits/corpus_v1.json, keeps its validation clips out of mining and training
 # (evaluated beside them) and makes eval score the mined clips and the split apart. A variant's run continues from
 # runs/farm_<variant> when it holds a checkpoint (same machine), else from the parts a previous
-# call brought back ($CARRY/farm_<variant>_latest.pt.part*), else it starts. Out ($OUT, default
+# call brought back ($CARRY/farm_<variant>_latest.pt.part*), else as a new run from the actor and
+# critic one brought back ($CARRY/farm_<variant>_weights.pt and _weights_critic.pt, or their
+# .part* files: the best pass's policy, its minutes counting on; BUDGET is the whole run's), else
+# it starts from BASE. Out ($OUT, default
 # bench_out/): mined_clips.json, farm_<variant>_latest.pt.part* (< 16 MB each, when it is at most
 # PARTS_MAX_MB=45 MB in all; PARTS=0: none),
 # farm_<variant>_weights.pt (the actor of the best evaluation, float16) and its critic
@@ -56,9 +59,15 @@ case $what in
       cat "$carry/farm_${variant}_latest.pt.part"* > "$run/checkpoints/latest.pt"
       cp "$carry/farm_${variant}_progress.csv" "$run/progress.csv" 2>/dev/null
     fi
-    args=(--stage farm --base-checkpoint "$base" --clips runs/mine/mined_clips.json --motions "${motions[@]}"
-          "${split[@]}" --variant "$variant" --out "$run" --time-limit "${BUDGET:-10}")
-    [ -f "$run/checkpoints/latest.pt" ] && args+=(--resume "$run")
+    pair="$carry/farm_${variant}_weights"  # an earlier call's actor and critic, joined from their parts
+    for f in "$pair.pt" "${pair}_critic.pt"; do
+      if [ ! -f "$f" ] && ls "$f.part"* >/dev/null 2>&1; then cat "$f.part"* > "$f"; fi
+    done
+    args=(--motions "${motions[@]}" --time-limit "${BUDGET:-10}")
+    new=(--stage farm --clips runs/mine/mined_clips.json "${split[@]}" --variant "$variant" --out "$run")
+    if [ -f "$run/checkpoints/latest.pt" ]; then args+=(--resume "$run")  # its own clips and config
+    elif [ -f "$pair.pt" ] && [ -f "${pair}_critic.pt" ]; then args+=("${new[@]}" --init-from "$pair.pt")
+    else args+=("${new[@]}" --base-checkpoint "$base"); fi
     [ -n "$segment" ] && args+=(--stop-after "$segment")
     [ -n "${EVAL_EVERY:-}" ] && [ ! -f "$run/checkpoints/latest.pt" ] && args+=(--eval-every "$EVAL_EVERY")
     python -m farm_warp.train "${args[@]}" 2> >(log "farm_$variant")
@@ -66,8 +75,10 @@ case $what in
     grep -E "eval success|error|Error" "runs/logs/farm_$variant.log" | tail -n 3
     cp "$run/progress.csv" "runs/logs/farm_${variant}_progress.csv" 2>/dev/null
     cp "$run/progress.csv" "$out/farm_${variant}_progress.csv" 2>/dev/null
-    if [ -f "$run/checkpoints/best.pt" ]; then  # the actor, and its critic apart (only going on training needs it)
-      python -m farm_warp.export --checkpoint "$run/checkpoints/best.pt" \
+    kept="$run/checkpoints/best.pt"  # the best pass's policy; without in-training passes, the last
+    [ -f "$kept" ] || kept="$run/checkpoints/latest.pt"
+    if [ -f "$kept" ]; then  # the actor, and its critic apart (only going on training needs it)
+      python -m farm_warp.export --checkpoint "$kept" \
         --weights "$run/export/farm_${variant}_weights.pt" --critic-apart
       for f in "farm_${variant}_weights.pt" "farm_${variant}_weights_critic.pt"; do
         cp "$run/export/$f" "$out/" && cut_large "$out/$f"

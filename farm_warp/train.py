@@ -215,7 +215,8 @@ FLAGS: tuple[Flag, ...] = (
         dict(
             metavar="CKPT",
             help="start a new run from a checkpoint's policy (e.g. checkpoints/base_fast.pt) with fresh "
-            "optimisers and episodes, in its config; its iteration, env-step and minute counts go on",
+            "optimisers and episodes, in its config; its iteration, env-step and minute counts go on "
+            "(with --stage farm: a FARM run's policy of the same variant, its base recorded again)",
         ),
     ),
     Flag(

@@ -176,6 +176,27 @@ def test_export_cli_weights_and_onnx(embedded_library, tmp_path, capsys):
         torch.equal(state[k], v) for k, v in small["policy"].items() if k.startswith("critic.") and v.dim() > 1
     )
     assert farm.base_fingerprint == base_fingerprint(joined["policy"])
+    # a FARM run's exported pair continues it in a new run (--init-from), its base recorded again
+    farm_cfg.evaluation.every, farm_cfg.ppo.horizon = 0, 4
+    farm.train()
+    pair = tmp_path / "farm_w.pt"
+    assert export_cli.main(["--checkpoint", str(tmp_path / "farm"), "--weights", str(pair), "--critic-apart"]) == 0
+    trained = load_checkpoint(pair)
+    walk = embedded_library.select(["walk"])
+    more = Trainer(farm_cfg, walk, "cpu", tmp_path / "farm2", start=Start.init_from(trained), progress=False)
+    assert more.base_fingerprint == farm.base_fingerprint and more.iteration == 1
+    assert all(
+        torch.equal(more.policy.state_dict()[k], v.to(more.policy.state_dict()[k].dtype))
+        for k, v in trained["policy"].items()
+    )
+    other = dataclasses.replace(
+        farm_cfg,
+        policy=dataclasses.replace(farm_cfg.policy, moe=dataclasses.replace(farm_cfg.policy.moe, variant="no_sar")),
+    )
+    with pytest.raises(CheckpointError, match="is FARM variant 'res_moe', and this run trains 'no_sar'"):
+        Trainer(other, walk, "cpu", tmp_path / "farm3", start=Start.init_from(trained), progress=False)
+    with pytest.raises(CheckpointError, match="is not a FARM run's policy"):
+        Trainer(farm_cfg, walk, "cpu", tmp_path / "farm4", start=Start.init_from(joined), progress=False)
     with pytest.raises(SystemExit):
         export_cli.main(["--checkpoint", str(run), "--onnx", str(onnx_path), "--critic-apart"])
     assert "--critic-apart splits a --weights file" in capsys.readouterr().err

@@ -25,7 +25,14 @@ from farm_warp.policy.files import (
     save_checkpoint,
 )
 from farm_warp.ppo import PPO, RolloutStorage
-from farm_warp.training.checkpoint import Start, check_base, check_resumable, check_stage, resumed
+from farm_warp.training.checkpoint import (
+    Start,
+    check_base,
+    check_resumable,
+    check_stage,
+    checkpoint_config,
+    resumed,
+)
 from farm_warp.training.config import TrainConfig
 from farm_warp.training.logger import RunLogger
 from farm_warp.training.monitor import score
@@ -77,9 +84,14 @@ class Trainer:
         self.base_checkpoint_path: str | None = None
         self.base_fingerprint: str | None = None  # the base's weights (FARM): evaluate checks the pair
         if cfg.fine_tunes_a_base and resume is None:
-            if start is None or start.mode != "fine_tune":
-                raise ValueError("a FARM run starts from a base policy: Start.fine_tune(base checkpoint)")
-            self._load_base(start.checkpoint)
+            if start is not None and start.mode == "init":  # a FARM run's policy, continued (_init_from)
+                self._keep_base_of(start.checkpoint)
+            elif start is None or start.mode != "fine_tune":
+                raise ValueError(
+                    "a FARM run starts from a base policy (Start.fine_tune) or continues a FARM run's (Start.init_from)"
+                )
+            else:
+                self._load_base(start.checkpoint)
         dist.broadcast_module(self.policy)
         self.generator = torch.Generator(device=self.device).manual_seed(cfg.seed + RANK_SEED_STRIDE * dist.rank)
         self.ppo = PPO(self.policy, cfg.ppo, self.generator, dist)
@@ -480,6 +492,25 @@ class Trainer:
         self.iteration = int(ckpt.get("iteration", 0))
         self.env_steps = int(ckpt.get("env_steps", 0))
         self.train_seconds = float(ckpt.get("train_seconds", 0.0))
+
+    def _keep_base_of(self, ckpt: dict) -> None:
+        """A new FARM run from an earlier FARM run's policy (actor and critic, --init-from): the
+        same variant, and the base it was fine-tuned from, recorded again for evaluate's check.
+        Every segment of a FARM run whose checkpoint cannot travel (a call returns 64 MiB; the
+        ``wide`` stage's is over 150 MB) goes on this way, from its exported pair."""
+        where = ckpt.get("path", "checkpoint")
+        cfg = checkpoint_config(ckpt)
+        if not cfg.fine_tunes_a_base or ckpt.get("base_fingerprint") is None:
+            raise CheckpointError(
+                where, "is not a FARM run's policy: a FARM run starts from a base with --base-checkpoint"
+            )
+        if cfg.policy.moe.variant != self.cfg.policy.moe.variant:
+            raise CheckpointError(
+                where,
+                f"is FARM variant {cfg.policy.moe.variant!r}, and this run trains {self.cfg.policy.moe.variant!r}",
+            )
+        self.base_checkpoint_path = ckpt.get("base_checkpoint")
+        self.base_fingerprint = str(ckpt["base_fingerprint"])
 
     def _load_base(self, base: dict) -> None:
         """FARM's start: the base policy into the policy kind's base; its fingerprint is recorded."""
