@@ -8,6 +8,10 @@ cut_large() {  # cut_large FILE...: each file over 15 MB is replaced by its part
     fi
   done
 }
+join_parts() {  # join_parts PREFIX DEST: PREFIX.part* joined into DEST, where DEST is absent (1: nothing joined)
+  [ ! -f "$2" ] && ls "$1.part"* >/dev/null 2>&1 || return 1
+  mkdir -p "$(dirname "$2")" && cat "$1.part"* > "$2"
+}
 # send_parts FILE PREFIX: FILE cut into PREFIX.part0, ... for a later call to resume from, when it
 # can come back at all: a call returns at most 8 files and 64 MiB, so a checkpoint over
 # PARTS_MAX_MB (default 45) stays on this machine and says so, rather than crowding out the

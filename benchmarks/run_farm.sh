@@ -54,22 +54,18 @@ case $what in
     variant=${1:?usage: run_farm.sh train VARIANT [MIN]}
     segment=${2:-}
     run=runs/farm_$variant
-    if [ ! -f "$run/checkpoints/latest.pt" ] && ls "$carry/farm_${variant}_latest.pt.part"* >/dev/null 2>&1; then
-      mkdir -p "$run/checkpoints"
-      cat "$carry/farm_${variant}_latest.pt.part"* > "$run/checkpoints/latest.pt"
+    if join_parts "$carry/farm_${variant}_latest.pt" "$run/checkpoints/latest.pt"; then
       cp "$carry/farm_${variant}_progress.csv" "$run/progress.csv" 2>/dev/null
     fi
     pair="$carry/farm_${variant}_weights"  # an earlier call's actor and critic, joined from their parts
-    for f in "$pair.pt" "${pair}_critic.pt"; do
-      if [ ! -f "$f" ] && ls "$f.part"* >/dev/null 2>&1; then cat "$f.part"* > "$f"; fi
-    done
+    for f in "$pair.pt" "${pair}_critic.pt"; do join_parts "$f" "$f"; done
     args=(--motions "${motions[@]}" --time-limit "${BUDGET:-10}")
     new=(--stage farm --clips runs/mine/mined_clips.json "${split[@]}" --variant "$variant" --out "$run")
+    [ -n "${EVAL_EVERY:-}" ] && new+=(--eval-every "$EVAL_EVERY")  # a new run's; --resume keeps its own
     if [ -f "$run/checkpoints/latest.pt" ]; then args+=(--resume "$run")  # its own clips and config
     elif [ -f "$pair.pt" ] && [ -f "${pair}_critic.pt" ]; then args+=("${new[@]}" --init-from "$pair.pt")
     else args+=("${new[@]}" --base-checkpoint "$base"); fi
     [ -n "$segment" ] && args+=(--stop-after "$segment")
-    [ -n "${EVAL_EVERY:-}" ] && [ ! -f "$run/checkpoints/latest.pt" ] && args+=(--eval-every "$EVAL_EVERY")
     python -m farm_warp.train "${args[@]}" 2> >(log "farm_$variant")
     echo "== farm $variant: exit $?"
     grep -E "eval success|error|Error" "runs/logs/farm_$variant.log" | tail -n 3

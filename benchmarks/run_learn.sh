@@ -34,9 +34,7 @@ case $case_name in
   *) echo "unknown case $case_name" >&2; exit 2 ;;
 esac
 run=runs/learn_$case_name
-if [ ! -f "$run/checkpoints/latest.pt" ] && ls "$carry/${case_name}_latest.pt.part"* >/dev/null 2>&1; then
-  mkdir -p "$run/checkpoints"
-  cat "$carry/${case_name}_latest.pt.part"* > "$run/checkpoints/latest.pt"
+if join_parts "$carry/${case_name}_latest.pt" "$run/checkpoints/latest.pt"; then
   cp "$carry/${case_name}_progress.csv" "$run/progress.csv" 2>/dev/null
   echo "== reassembled $run/checkpoints/latest.pt from $carry"
 fi

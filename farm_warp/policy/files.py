@@ -120,9 +120,9 @@ def _join_critic(ckpt: dict, path: Path) -> None:
     its own, and is otherwise the actor alone (what needs the critic says why)."""
     recorded = path.parent / str(ckpt.pop("critic_file"))
     renamed = recorded.name != critic_path(path).name
-    fingerprint = weights_fingerprint(ckpt["policy"])
     candidates = [recorded, critic_path(path)] if renamed else [recorded]
     found = [_read_critic(c) for c in candidates if c.exists()]
+    fingerprint = weights_fingerprint(ckpt["policy"]) if found else None  # hashing the actor: only to pair
     for part in found:
         if part.get("actor_fingerprint") == fingerprint:
             ckpt["policy"].update(part["critic"])
