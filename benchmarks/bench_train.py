@@ -212,6 +212,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--iterations", type=int, default=3, help="timed PPO iterations per case")
     parser.add_argument("--precisions", nargs="*", default=None, help="fp32 and/or bf16 (bf16 needs CUDA)")
     parser.add_argument(
+        "--policies",
+        nargs="*",
+        default=["base", "farm"],
+        choices=["base", "farm"],
+        help="the base policy, FARM's (one case per --moe-execution), or both (default)",
+    )
+    parser.add_argument(
         "--moe-execution",
         nargs="*",
         choices=("gather", "dense", "stacked"),
@@ -288,7 +295,8 @@ def run_cases(
     base_trainer.save()
     base_ckpt = load_checkpoint(tmp / "base")
     del base_trainer
-    cases = [("base", None)] + [("farm", execution) for execution in args.moe_execution]
+    cases = [("base", None)] if "base" in args.policies else []
+    cases += [("farm", execution) for execution in args.moe_execution] if "farm" in args.policies else []
     for precision, how in ((p, c) for p in precisions for c in args.compile):
         compiled, rollout_compiled = how != "eager", how == "compiled+rollout"
         for stage, execution in cases:

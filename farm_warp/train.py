@@ -254,7 +254,12 @@ FLAGS: tuple[Flag, ...] = (
     ),
     Flag(
         "--bf16",
-        dict(action="store_const", const=True, help="bf16 autocast for the networks (CUDA)"),
+        dict(
+            action="store_const",
+            const=True,
+            help="bf16 autocast for the networks (CUDA; --stage farm: its base's precision unless given, "
+            "--set ppo.bf16=false for fp32)",
+        ),
         default=False,
         from_config=lambda c: c.ppo.bf16,
         init_applies=True,
@@ -527,7 +532,9 @@ def start_config(args, start, device: str):
             iterations=args.iterations,
             seed=args.seed,
             variant=args.variant,
-            bf16=args.bf16,
+            # FARM trains in its base's precision, as in its preset: a bf16 base's FARM stage ran
+            # in fp32 without --bf16, its update 1.8x slower (docs/benchmarks.md)
+            bf16=args.bf16 or (base_cfg is not None and base_cfg.ppo.bf16),
             terrain=args.terrain,
         )
         if base_cfg is not None:  # the experts copy the base's transformer: its sizes, whatever the preset

@@ -768,3 +768,14 @@ def test_a_run_from_a_gpu_checkpoint_on_a_cpu_takes_the_cpu_s_env_count(capsys):
         assert train_cli.start_config(args, start, "cuda").env.num_envs == 4096
         chosen = train_cli.parse_args([*argv, "--num-envs", "64"])
         assert train_cli.start_config(chosen, start, "cpu").env.num_envs == 64
+
+
+def test_a_farm_run_trains_in_its_base_s_precision():
+    """FARM from a bf16 base autocasts in bf16 without --bf16 (it ran in fp32 before, its update
+    1.8x slower on a GPU), and from an fp32 base stays fp32 unless --bf16 is given."""
+    checkpoints = Path(__file__).resolve().parents[1] / "checkpoints"
+    for name, bf16 in (("base_corpus_v2.pt", True), ("base_fast.pt", False)):
+        assert load_checkpoint(checkpoints / name)["config"]["ppo"]["bf16"] is bf16
+        for extra, expected in (([], bf16), (["--bf16"], True)):
+            args = train_cli.parse_args(["--stage", "farm", "--base-checkpoint", str(checkpoints / name), *extra])
+            assert train_cli.start_config(args, train_cli.resolve_start(args), "cuda").ppo.bf16 is expected
