@@ -226,6 +226,13 @@ def main(argv: list[str] | None = None) -> None:
         help="how FARM's experts run (policy/config.py; default: gather and dense on GPU, gather on CPU)",
     )
     parser.add_argument(
+        "--attention",
+        nargs="+",
+        default=["fused"],
+        choices=["fused", "matmul"],
+        help="how the transformers attend (PolicyConfig.attention), one case each (default: fused)",
+    )
+    parser.add_argument(
         "--recipe",
         nargs="*",
         default=["preset"],
@@ -299,7 +306,7 @@ def run_cases(
     cases += [("farm", execution) for execution in args.moe_execution] if "farm" in args.policies else []
     for precision, how in ((p, c) for p in precisions for c in args.compile):
         compiled, rollout_compiled = how != "eager", how == "compiled+rollout"
-        for stage, execution in cases:
+        for (stage, execution), attention in ((c, a) for c in cases for a in args.attention):
             if compiled and execution == "gather":
                 continue  # new row counts every minibatch: TrainConfig refuses to compile them
             cfg = make_config(stage, preset, num_envs=envs, bf16=precision == "bf16")
@@ -310,11 +317,12 @@ def run_cases(
                 cfg.ppo.epochs, cfg.ppo.minibatches = recipe
             if execution is not None:
                 cfg.policy.moe.execution = execution
+            cfg.policy.attention = attention
             trainer = Trainer(
                 cfg,
                 motions,
                 args.device,
-                tmp / f"{stage}_{precision}_{execution}_{how}",
+                tmp / f"{stage}_{precision}_{execution}_{attention}_{how}",
                 start=Start.fine_tune(base_ckpt) if stage == "farm" else None,
                 progress=False,
             )
@@ -328,6 +336,7 @@ def run_cases(
                 "envs": envs,
                 "precision": precision,
                 "moe_execution": execution,
+                "attention": attention,
                 "compiled": compiled,
                 "compiled_rollout": rollout_compiled,
                 "horizon": cfg.ppo.horizon,

@@ -260,6 +260,13 @@ def main(argv: list[str] | None = None) -> None:
         help="how FARM's experts run (policy/config.py), one FARM case each (default: dense)",
     )
     parser.add_argument(
+        "--attention",
+        nargs="+",
+        default=["fused"],
+        choices=["fused", "matmul"],
+        help="how the transformers attend (PolicyConfig.attention), one case each (default: fused)",
+    )
+    parser.add_argument(
         "--repeats", type=int, default=1, help="timed updates per case (after a warm-up of up to two gradient steps)"
     )
     parser.add_argument(
@@ -300,15 +307,17 @@ def main(argv: list[str] | None = None) -> None:
     for preset in args.preset:
         for envs in args.envs:
             for (recipe_text, recipe), compiled in ((r, c == "compiled") for r in recipes for c in args.compile):
-                for stage, execution in cases:
+                for (stage, execution), attention in ((c, a) for c in cases for a in args.attention):
                     for precision in args.precisions:
                         cfg = case_config(preset, envs, stage, execution, precision, recipe, compiled)
+                        cfg.policy.attention = attention
                         record = {
                             **common,
                             "preset": preset,
                             "envs": envs,
                             "policy": stage,
                             "moe_execution": execution,
+                            "attention": attention,
                             "precision": precision,
                             "compiled": compiled,
                             "recipe": recipe_text,

@@ -10,6 +10,7 @@ import torch
 from farm_warp.policy import ActorCritic, BaseWeightsError, dea_assignment, speed_labels
 from farm_warp.policy.files import load_base_weights
 from farm_warp.policy.moe import router_loss, top1_assignment, top2_assignment
+from farm_warp.policy.tracker import EncoderLayer
 from farm_warp.ppo import PPO, PPOConfig, RolloutStorage
 from farm_warp.training.presets import PRESETS
 
@@ -350,20 +351,20 @@ def test_the_moe_s_auxiliary_loss_is_the_weighted_router_loss_and_none_without_s
 @pytest.mark.slow
 def test_compiled_minibatch_loss_matches_eager():
     """PPOConfig.compile runs torch.compile on a minibatch's forward, loss and backward: for the
-    base and the residual MoE (its experts dense and stacked), the losses, statistics and every
-    gradient match eager to 1e-5. In float64, so that a difference means a different computation,
-    not another summation order."""
+    base (its attention fused and as matmuls) and the residual MoE (its experts dense and
+    stacked), the losses, statistics and every gradient match eager to 1e-5. In float64, so that
+    a difference means a different computation, not another summation order."""
     _, moe = _pair()
     _distinct_experts(moe)  # else every gradient of the experts' transformers is 0
     stacked = copy.deepcopy(moe)
     stacked.actor.execution = "stacked"
     base = ActorCritic(PRESETS["small"]("base").policy, SHAPES, 69)
-    for policy in (base, moe, stacked):
+    for policy in (base, moe, stacked, _with_attention(base, "matmul")):
         storage = _random_storage(policy, n=32)
         batch, _ = PPO(policy, PPOConfig(minibatches=2), torch.Generator()).prepare(storage, torch.zeros(32))
         frozen, *rest = PPO.minibatch(batch, torch.arange(16))
         double = lambda d: {k: v.double() for k, v in d.items()} if d else None  # noqa: E731
-        assert (frozen is None) == (policy is base), "the MoE's frozen base comes from prepare"
+        assert (frozen is None) == (policy.cfg.kind == "tracker"), "the MoE's frozen base comes from prepare"
         inputs = (double(frozen), *(v.double() for v in rest))
         results = []
         for compiled in (False, True):
@@ -485,3 +486,55 @@ def test_the_update_keeps_the_reference_arithmetic(variant):
         torch.testing.assert_close(weights[k], v, rtol=1e-9, atol=1e-12, msg=k)
         moved += int(not torch.equal(v, policy.state_dict()[k].double()))
     assert moved > 10, "the update should change many tensors, or the comparison tests nothing"
+
+
+def _with_attention(policy: ActorCritic, how: str) -> ActorCritic:
+    """A copy of ``policy`` whose every encoder layer (base and experts) attends ``how``."""
+    twin = copy.deepcopy(policy)
+    for module in twin.modules():
+        if isinstance(module, EncoderLayer):
+            module.attention = how
+    return twin
+
+
+@pytest.mark.parametrize("variant", [None, "res_moe"])
+def test_the_matmul_attention_keeps_the_update_s_arithmetic(variant):
+    """PolicyConfig.attention = "matmul" (the scores in two matmuls and a softmax) is the fused
+    kernel's function: on a fixed rollout in float64, the update's statistics and every updated
+    weight agree with the fused attention's; the actions agree with stacked experts too, and under
+    bf16 autocast to bf16's rounding."""
+    base, moe = _pair(variant=variant or "res_moe")
+    policy = base if variant is None else moe
+    if variant:
+        _distinct_experts(policy)
+    cfg = dataclasses.replace(policy.cfg, attention="matmul")
+    built = ActorCritic(cfg, SHAPES, 69)
+    layers = [m for m in built.modules() if isinstance(m, EncoderLayer)]
+    assert layers and all(m.attention == "matmul" for m in layers), "the config reaches every layer, experts' too"
+    storage = _random_storage(policy, n=32, horizon=4, dtype=torch.float64)
+    ppo_cfg = PPOConfig(epochs=2, minibatches=4, actor_lr=1e-3, critic_lr=1e-3)
+    runs = []
+    for how in ("fused", "matmul"):
+        twin = _with_attention(policy, how).double()
+        stats = PPO(twin, ppo_cfg, torch.Generator().manual_seed(7)).update(
+            storage, torch.zeros(32, dtype=torch.float64)
+        )
+        runs.append((stats, twin.state_dict()))
+    (stats, weights), (m_stats, m_weights) = runs
+    for k, v in stats.items():
+        assert m_stats[k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
+    for k, v in weights.items():
+        torch.testing.assert_close(m_weights[k], v, rtol=1e-9, atol=1e-12, msg=k)
+    obs = policy.normalize(_obs(8, seed=5))
+    executions = ("dense", "stacked") if variant else (None,)
+    for execution in executions:
+        kwargs = {"execution": execution} if execution else {}
+        fused, matmul = (_with_attention(policy, how).double() for how in ("fused", "matmul"))
+        double = {k: v.double() for k, v in obs.items()}
+        torch.testing.assert_close(
+            matmul.actor(double, **kwargs)[0], fused.actor(double, **kwargs)[0], rtol=1e-10, atol=1e-12
+        )
+        with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16):
+            a_fused = _with_attention(policy, "fused").actor(obs, **kwargs)[0]
+            a_matmul = _with_attention(policy, "matmul").actor(obs, **kwargs)[0]
+        torch.testing.assert_close(a_matmul.float(), a_fused.float(), rtol=0, atol=3e-2)

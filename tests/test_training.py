@@ -421,6 +421,11 @@ def test_compiling_the_gathered_moe_is_refused():
     cfg.ppo.compile, cfg.ppo.compile_rollout = False, True
     with pytest.raises(ValueError, match=r"ppo.compile_rollout needs .*--set ppo.compile_rollout=false\)"):
         cfg.validate()
+    cfg.ppo.compile = True  # both named at once (the wide preset compiles both)
+    with pytest.raises(
+        ValueError, match=r"compile and ppo.compile_rollout need .*=false --set ppo.compile_rollout=false\)"
+    ):
+        cfg.validate()
 
 
 def test_in_training_evaluation_speed_follows_the_stage():

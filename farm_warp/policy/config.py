@@ -18,10 +18,17 @@ MoEVariant = Literal["res_moe", "fa_only", "no_sar", "top1", "top2", "full_moe"]
 #   dense   every expert on every row, inactive rows weighted 0: static shapes, no host syncs
 #           (CUDA graphs, ONNX); the default, the faster on a GPU (docs/benchmarks.md)
 #   stacked as dense, with the experts side by side in the same kernels: one GEMM per weight of
-#           a layer for all experts (batched over them), one attention call, one layer norm
+#           a layer for all experts (batched over them), one attention call, one layer norm;
+#           slower than dense on one H200 (the weights stacked in every forward)
 #   gather  each expert on the rows assigned to it: the least arithmetic, but a host sync per
 #           expert per forward and a new row count every minibatch
 MoEExecution = Literal["gather", "dense", "stacked"]
+# How the transformer's attention runs (the same result to rounding, tests/test_policy.py):
+#   fused   PyTorch's fused kernel (scaled_dot_product_attention: cuDNN or flash on a GPU)
+#   matmul  the scores (batch, heads, T, T) in two matmuls and a softmax, in float32: the tracker
+#           has 17 tokens, where the fused kernels' tiles of 64 or 128 tokens sit mostly empty
+#           (docs/benchmarks.md: the fused kernels take 37% of the `wide` update)
+AttentionKind = Literal["fused", "matmul"]
 
 # The policy kinds PolicyConfig.kind names: an Actor subclass (policy/kinds.py) or "module:Class".
 POLICY_KINDS: dict[str, object] = {}
@@ -76,6 +83,7 @@ class PolicyConfig:
     # policy outputs a ~ 0, the reference replay with residual targets; 1 is torch's default.
     head_init_scale: float = 1.0
     critic_hidden: tuple[int, ...] = (1024, 1024, 1024, 1024)
+    attention: AttentionKind = "fused"
     moe: MoEConfig = field(default_factory=MoEConfig)
 
     def validate(self) -> None:
@@ -85,6 +93,8 @@ class PolicyConfig:
             raise ValueError(f"token_dim {self.token_dim} must be divisible by heads {self.heads}")
         if self.head_init_scale < 0:
             raise ValueError(f"PolicyConfig.head_init_scale must be >= 0, got {self.head_init_scale}")
+        if self.attention not in ("fused", "matmul"):
+            raise ValueError(f"PolicyConfig.attention must be 'fused' or 'matmul', got {self.attention!r}")
         if self.moe.num_experts < 1:
             raise ValueError("MoEConfig.num_experts must be >= 1")
         if self.moe.execution not in ("gather", "dense", "stacked"):

@@ -118,6 +118,7 @@ def _stacked_layer(layers: Sequence[EncoderLayer], x: torch.Tensor) -> torch.Ten
     return encoder_layer(
         x,
         layers[0].heads,
+        layers[0].attention,
         qkv=partial(_stacked_linear, [layer.qkv for layer in layers]),
         out=partial(_stacked_linear, [layer.out for layer in layers]),
         ff=lambda h: _stacked_linear(ff2, F.relu(_stacked_linear(ff0, h))),

@@ -14,7 +14,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from farm_warp.policy.config import PolicyConfig
+from farm_warp.policy.config import AttentionKind, PolicyConfig
 from farm_warp.policy.kinds import Actor, ObsShapes
 from farm_warp.policy.layers import mlp
 
@@ -47,9 +47,16 @@ class Tokenizer(nn.Module):
 ATTENTION_MAX_BATCH = 65535
 
 
-def attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    """Scaled dot-product attention over (batch, heads, tokens, dim), in calls of at most
-    ATTENTION_MAX_BATCH rows (each row's attention is its own: the same result in pieces)."""
+def attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, how: AttentionKind = "fused") -> torch.Tensor:
+    """Scaled dot-product attention over (batch, heads, tokens, dim), ``how`` PolicyConfig.attention
+    says: fused, in calls of at most ATTENTION_MAX_BATCH rows (each row's attention is its own:
+    the same result in pieces); or as two matmuls and a softmax in float32, which the fused
+    kernels also accumulate in, cast back to q's precision."""
+    if how == "matmul":
+        wide = torch.promote_types(q.dtype, torch.float32)  # float64 stays float64
+        with torch.autocast(q.device.type, enabled=False):
+            scores = (q.to(wide) * q.shape[-1] ** -0.5) @ k.to(wide).transpose(-2, -1)
+            return (torch.softmax(scores, dim=-1) @ v.to(wide)).to(q.dtype)
     if q.shape[0] <= ATTENTION_MAX_BATCH:
         return F.scaled_dot_product_attention(q, k, v)
     parts = (z.split(ATTENTION_MAX_BATCH) for z in (q, k, v))
@@ -59,12 +66,14 @@ def attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor
 Fn = Callable[[torch.Tensor], torch.Tensor]
 
 
-def encoder_layer(x: torch.Tensor, heads: int, qkv: Fn, out: Fn, ff: Fn, norm1: Fn, norm2: Fn) -> torch.Tensor:
+def encoder_layer(
+    x: torch.Tensor, heads: int, how: AttentionKind, qkv: Fn, out: Fn, ff: Fn, norm1: Fn, norm2: Fn
+) -> torch.Tensor:
     """A post-norm encoder layer on x (..., T, D), from its parts as functions: one layer's own
     modules (EncoderLayer), or every expert's side by side (moe.stacked_experts)."""
     t, d = x.shape[-2:]
     q, k, v = qkv(x).reshape(-1, t, 3, heads, d // heads).permute(2, 0, 3, 1, 4)
-    a = attention(q, k, v).transpose(1, 2).reshape(x.shape)
+    a = attention(q, k, v, how).transpose(1, 2).reshape(x.shape)
     x = norm1(x + out(a))
     return norm2(x + ff(x))
 
@@ -73,9 +82,10 @@ class EncoderLayer(nn.Module):
     """Post-norm transformer encoder layer (as torch's default), written out so that no
     inference fast path changes numerics between a trainable and a frozen copy."""
 
-    def __init__(self, dim: int, heads: int, feedforward: int):
+    def __init__(self, dim: int, heads: int, feedforward: int, attention: AttentionKind = "fused"):
         super().__init__()
         self.heads = heads
+        self.attention = attention
         self.qkv = nn.Linear(dim, 3 * dim)
         self.out = nn.Linear(dim, dim)
         self.ff = nn.Sequential(nn.Linear(dim, feedforward), nn.ReLU(), nn.Linear(feedforward, dim))
@@ -83,13 +93,15 @@ class EncoderLayer(nn.Module):
         self.norm2 = nn.LayerNorm(dim)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return encoder_layer(x, self.heads, self.qkv, self.out, self.ff, self.norm1, self.norm2)
+        return encoder_layer(x, self.heads, self.attention, self.qkv, self.out, self.ff, self.norm1, self.norm2)
 
 
 class Transformer(nn.Module):
     def __init__(self, cfg: PolicyConfig):
         super().__init__()
-        self.layers = nn.ModuleList(EncoderLayer(cfg.token_dim, cfg.heads, cfg.feedforward) for _ in range(cfg.layers))
+        self.layers = nn.ModuleList(
+            EncoderLayer(cfg.token_dim, cfg.heads, cfg.feedforward, cfg.attention) for _ in range(cfg.layers)
+        )
 
     def forward(self, tokens: torch.Tensor) -> torch.Tensor:
         for layer in self.layers:

@@ -34,7 +34,10 @@ class PPOConfig:
     def check_static_shapes(self, actor_class, policy_cfg) -> None:
         """Refuse to compile (the update or the rollout's forward) a policy whose shapes change
         from call to call (``Actor.dynamic_shapes``), naming the setting."""
-        for key in ("compile", "compile_rollout"):
-            problem = actor_class.dynamic_shapes(policy_cfg) if getattr(self, key) else None
-            if problem:
-                raise ValueError(f"ppo.{key} needs a policy with static shapes: {problem} (or --set ppo.{key}=false)")
+        keys = [key for key in ("compile", "compile_rollout") if getattr(self, key)]
+        problem = actor_class.dynamic_shapes(policy_cfg) if keys else None
+        if problem:
+            names, sets = " and ".join(f"ppo.{k}" for k in keys), " ".join(f"--set ppo.{k}=false" for k in keys)
+            raise ValueError(
+                f"{names} need{'s' if len(keys) == 1 else ''} a policy with static shapes: {problem} (or {sets})"
+            )

@@ -7,7 +7,8 @@
   targets around the reference, a narrow transformer, more exploration, faster rates, flat
   ground (docs/recipe.md says why).
 - ``wide``: ``fast``'s recipe with a policy wide enough for hundreds of clips (256-d tokens,
-  4 layers, 1024-wide action head and critic), failure-weighted start bins and a compiled update.
+  4 layers, 1024-wide action head and critic), failure-weighted start bins, a compiled update and
+  rollout forward.
 - ``small``: ``fast`` at CPU scale (16 envs, a narrow policy): the CPU demo and the tests.
 
 Every preset takes the stage: FARM's rule that the base learns clips at their own speed
@@ -152,6 +153,7 @@ def wide(stage: Stage, num_envs: int | None = None, terrain: TerrainKind = "flat
         moe=dataclasses.replace(cfg.policy.moe, router_hidden=256),
     )
     cfg.ppo.compile = True  # training 1.24x faster (base), 1.28x (FARM) on one GPU (docs/benchmarks.md)
+    cfg.ppo.compile_rollout = True  # and the rollout's forward: a further 1.06x (base), 1.03x (FARM)
     return cfg
 
 
