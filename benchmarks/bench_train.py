@@ -29,7 +29,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import default_device, device_name, emit, timed, update_flops  # noqa: E402
+from common import add_attention_flag, default_device, device_name, emit, timed, update_flops  # noqa: E402
 
 from farm_warp.motion.sources import load_motions  # noqa: E402
 from farm_warp.policy.files import load_checkpoint  # noqa: E402
@@ -225,13 +225,7 @@ def main(argv: list[str] | None = None) -> None:
         default=None,
         help="how FARM's experts run (policy/config.py; default: gather and dense on GPU, gather on CPU)",
     )
-    parser.add_argument(
-        "--attention",
-        nargs="+",
-        default=["fused"],
-        choices=["fused", "matmul"],
-        help="how the transformers attend (PolicyConfig.attention), one case each (default: fused)",
-    )
+    add_attention_flag(parser)
     parser.add_argument(
         "--recipe",
         nargs="*",

@@ -33,7 +33,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import default_device, device_name, emit, timed, update_flops  # noqa: E402
+from common import add_attention_flag, default_device, device_name, emit, timed, update_flops  # noqa: E402
 
 from farm_warp import skeleton as sk  # noqa: E402
 from farm_warp.policy.actor_critic import ActorCritic  # noqa: E402
@@ -259,13 +259,7 @@ def main(argv: list[str] | None = None) -> None:
         choices=["dense", "stacked", "gather"],
         help="how FARM's experts run (policy/config.py), one FARM case each (default: dense)",
     )
-    parser.add_argument(
-        "--attention",
-        nargs="+",
-        default=["fused"],
-        choices=["fused", "matmul"],
-        help="how the transformers attend (PolicyConfig.attention), one case each (default: fused)",
-    )
+    add_attention_flag(parser)
     parser.add_argument(
         "--repeats", type=int, default=1, help="timed updates per case (after a warm-up of up to two gradient steps)"
     )

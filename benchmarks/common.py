@@ -60,6 +60,17 @@ def timed(fn: Callable[[], None], repeats: int, device: str, warmup: int = 1) ->
     return (time.perf_counter() - start) / repeats
 
 
+def add_attention_flag(parser) -> None:
+    """--attention: one case per way the transformers attend (PolicyConfig.attention)."""
+    parser.add_argument(
+        "--attention",
+        nargs="+",
+        default=["fused"],
+        choices=["fused", "matmul"],
+        help="how the transformers attend (PolicyConfig.attention), one case each (default: fused)",
+    )
+
+
 def emit(record: dict) -> None:
     print(json.dumps(record), flush=True)
     sys.stdout.flush()
