@@ -54,7 +54,9 @@ def preset_row(name: str, stage: str) -> list[str]:
         " x ".join(map(str, p.critic_hidden)),
         f"{p.log_std:g}",
         pd,
-        f"{o.epochs} x {e.num_envs * o.horizon // o.minibatches}" + (", compiled" if o.compile else ""),
+        f"{o.epochs} x {e.num_envs * o.horizon // o.minibatches}"
+        + (", compiled" if o.compile else "")
+        + (" + rollout" if o.compile_rollout else ""),
         f"{sci(o.actor_lr)} / {sci(o.critic_lr)}",
         speeds,
         f"{e.terrain.kind}, {e.termination_distance:g} m",
