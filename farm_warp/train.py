@@ -532,13 +532,14 @@ def start_config(args, start, device: str):
             iterations=args.iterations,
             seed=args.seed,
             variant=args.variant,
-            # FARM trains in its base's precision, as in its preset: a bf16 base's FARM stage ran
-            # in fp32 without --bf16, its update 1.8x slower (docs/benchmarks.md)
-            bf16=args.bf16 or (base_cfg is not None and base_cfg.ppo.bf16),
+            bf16=args.bf16,
             terrain=args.terrain,
         )
-        if base_cfg is not None:  # the experts copy the base's transformer: its sizes, whatever the preset
+        if base_cfg is not None:  # what FARM takes from its base, whatever the preset:
+            # the transformer's sizes, which the experts copy
             cfg.policy = dataclasses.replace(base_cfg.policy, kind=cfg.policy.kind, moe=cfg.policy.moe)
+            # and its precision (without it a bf16 base's FARM stage ran in fp32, its update 1.8x slower)
+            cfg.ppo.bf16 = cfg.ppo.bf16 or base_cfg.ppo.bf16
     if args.base_checkpoint and cfg.stage == "base":
         raise ValueError(
             "--base-checkpoint is the base policy of --stage mine and farm; a base run starts "

@@ -84,14 +84,14 @@ class Trainer:
         self.base_checkpoint_path: str | None = None
         self.base_fingerprint: str | None = None  # the base's weights (FARM): evaluate checks the pair
         if cfg.fine_tunes_a_base and resume is None:
-            if start is not None and start.mode == "init":  # a FARM run's policy, continued (_init_from)
+            if start is not None and start.mode == "fine_tune":
+                self._load_base(start.checkpoint)
+            elif start is not None and start.mode == "init":  # a FARM run's policy (_init_from loads it below)
                 self._keep_base_of(start.checkpoint)
-            elif start is None or start.mode != "fine_tune":
+            else:
                 raise ValueError(
                     "a FARM run starts from a base policy (Start.fine_tune) or continues a FARM run's (Start.init_from)"
                 )
-            else:
-                self._load_base(start.checkpoint)
         dist.broadcast_module(self.policy)
         self.generator = torch.Generator(device=self.device).manual_seed(cfg.seed + RANK_SEED_STRIDE * dist.rank)
         self.ppo = PPO(self.policy, cfg.ppo, self.generator, dist)
