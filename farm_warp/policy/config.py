@@ -26,8 +26,9 @@ MoEExecution = Literal["gather", "dense", "stacked"]
 # How the transformer's attention runs (the same result to rounding, tests/test_policy.py):
 #   fused   PyTorch's fused kernel (scaled_dot_product_attention: cuDNN or flash on a GPU)
 #   matmul  the scores (batch, heads, T, T) in two matmuls and a softmax, in float32: the tracker
-#           has 17 tokens, where the fused kernels' tiles of 64 or 128 tokens sit mostly empty
-#           (docs/benchmarks.md: the fused kernels take 37% of the `wide` update)
+#           has 17 tokens, where the fused kernels' tiles of 64 or 128 tokens sit mostly empty;
+#           measured slower on one H100 all the same (the rollout's forward +34%, FARM's
+#           update +7%, docs/benchmarks.md), so fused is the default
 AttentionKind = Literal["fused", "matmul"]
 
 # The policy kinds PolicyConfig.kind names: an Actor subclass (policy/kinds.py) or "module:Class".
