@@ -8,9 +8,11 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import get_args
 
 # farm_warp from this checkout, installed or not (a GPU machine carries the tree, not a venv)
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from farm_warp.policy.config import AttentionKind  # noqa: E402
 
 try:
     import warp as wp
@@ -66,7 +68,7 @@ def add_attention_flag(parser) -> None:
         "--attention",
         nargs="+",
         default=["fused"],
-        choices=["fused", "matmul"],
+        choices=get_args(AttentionKind),
         help="how the transformers attend (PolicyConfig.attention), one case each (default: fused)",
     )
 

@@ -4,7 +4,7 @@ values are in training/presets.py; the defaults here are the paper's."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, get_args
 
 # FARM's ablations (Table 3) as one switch:
 #   res_moe   residual MoE + speed-aware router (SAR) + dynamic expert assignment (DEA): FARM
@@ -94,9 +94,9 @@ class PolicyConfig:
             raise ValueError(f"token_dim {self.token_dim} must be divisible by heads {self.heads}")
         if self.head_init_scale < 0:
             raise ValueError(f"PolicyConfig.head_init_scale must be >= 0, got {self.head_init_scale}")
-        if self.attention not in ("fused", "matmul"):
-            raise ValueError(f"PolicyConfig.attention must be 'fused' or 'matmul', got {self.attention!r}")
+        if self.attention not in get_args(AttentionKind):
+            raise ValueError(f"PolicyConfig.attention must be one of {get_args(AttentionKind)}, got {self.attention!r}")
         if self.moe.num_experts < 1:
             raise ValueError("MoEConfig.num_experts must be >= 1")
-        if self.moe.execution not in ("gather", "dense", "stacked"):
-            raise ValueError(f"MoEConfig.execution must be 'gather', 'dense' or 'stacked', got {self.moe.execution!r}")
+        if self.moe.execution not in get_args(MoEExecution):
+            raise ValueError(f"MoEConfig.execution must be one of {get_args(MoEExecution)}, got {self.moe.execution!r}")
